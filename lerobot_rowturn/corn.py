@@ -1,0 +1,368 @@
+"""Procedural corn-plant geometry: per-plant traits, low-poly plant meshes, row merging and MjSpec helpers.
+
+A plant is a tapered stalk, alternate (distichous) arching strap leaves with a midrib fold and drooping tips,
+and on tall plants a branched tassel and an ear. All plants of a row are merged into one visual mesh; colour
+comes from texture coordinates into one shared palette (`palette_texture`): u = tint, v = plant part.
+Leaves are emitted with both windings (MuJoCo culls back faces), each side with its own vertices so the
+computed normals face the viewer.
+"""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CornVariety:
+    """A hybrid: the field-level look of its plants."""
+
+    name: str
+    leaf_width: float
+    """Max leaf width of a mature plant, m (~0.06-0.10)."""
+    leaf_droop: float
+    """0..1, how much leaf tips hang."""
+    leaf_angle: float
+    """Leaf insertion angle from vertical, rad (~0.4-0.9)."""
+    leaf_length_scale: float
+    """Multiplies the stage-based leaf length."""
+    stalk_radius: float
+    """Stalk radius at the base of a mature plant, m (~0.01-0.015)."""
+
+
+VARIETIES: tuple[CornVariety, ...] = (
+    CornVariety("dent", leaf_width=0.09, leaf_droop=0.5, leaf_angle=0.65, leaf_length_scale=1.0, stalk_radius=0.013),
+    CornVariety("erect", leaf_width=0.08, leaf_droop=0.25, leaf_angle=0.42, leaf_length_scale=0.95, stalk_radius=0.012),
+    CornVariety("droopy", leaf_width=0.1, leaf_droop=0.8, leaf_angle=0.8, leaf_length_scale=1.05, stalk_radius=0.014),
+    CornVariety("flint", leaf_width=0.072, leaf_droop=0.45, leaf_angle=0.6, leaf_length_scale=0.9, stalk_radius=0.010),
+    CornVariety("silage", leaf_width=0.095, leaf_droop=0.6, leaf_angle=0.7, leaf_length_scale=1.12, stalk_radius=0.015),
+)
+
+
+@dataclass(frozen=True)
+class PlantTraits:
+    """One plant's shape parameters (lengths in m, angles in rad)."""
+
+    height: float
+    """Top of the plant (tassel tip, or the highest leaf before tasselling); the mesh's max z."""
+    stalk_radius: float
+    leaf_count: int
+    leaf_length: float
+    """Length of the longest (ear-level) leaf."""
+    leaf_width: float
+    leaf_droop: float
+    leaf_angle: float
+    tint: float
+    """0 deep green .. 1 yellowed/dry."""
+    tassel: bool
+
+
+@dataclass(frozen=True)
+class MeshData:
+    """A triangle mesh: metres, z up; a single plant has its base at the origin."""
+
+    vertices: np.ndarray
+    """(n, 3) float32."""
+    faces: np.ndarray
+    """(m, 3) int32 vertex indices."""
+    texcoords: np.ndarray
+    """(n, 2) float32 in [0, 1], into `palette_texture`."""
+
+
+TASSEL_MIN_HEIGHT = 1.6
+"""Plants at least this tall (m) have a tassel and an ear."""
+_V6_HEIGHT, _MATURE_HEIGHT = 0.5, 2.2
+
+# Palette rows (v): one plant part each; columns (u): tint 0..1. Leaf vertices ramp from base to tip rows.
+_STALK, _LEAF_BASE, _LEAF_MID, _LEAF_TIP, _TASSEL, _HUSK, _SILK = range(7)
+_PALETTE_KEYS = np.array(  # per part: RGB at tint 0, 0.5, 1
+    [
+        [[78, 128, 48], [128, 146, 64], [176, 160, 104]],  # stalk
+        [[66, 132, 46], [122, 152, 58], [182, 166, 98]],  # leaf base
+        [[36, 104, 30], [98, 134, 42], [168, 148, 78]],  # leaf middle
+        [[48, 112, 34], [132, 140, 54], [178, 152, 94]],  # leaf tip
+        [[152, 150, 80], [188, 166, 100], [172, 138, 88]],  # tassel
+        [[94, 150, 60], [140, 160, 80], [200, 186, 132]],  # ear husk
+        [[150, 110, 60], [140, 92, 52], [110, 76, 46]],  # silk
+    ],
+    dtype=np.float64,
+)
+_PALETTE_W, _ROW_PX = 32, 4
+_N_ROWS = len(_PALETTE_KEYS)
+
+# Leaf: arc-length stations base..tip and relative width / fold (rad) at each; the tip station is a point.
+_LEAF_S = np.array([0.0, 0.35, 0.7, 1.0])
+_LEAF_W = np.array([0.6, 1.0, 0.85, 0.0])
+_LEAF_FOLD = np.array([0.5, 0.35, 0.2, 0.0])
+_N_SEG = len(_LEAF_S) - 1
+_N_FINE = 24  # integration steps along a leaf's centreline
+_STALK_SIDES = 4
+_TASSEL_BRANCHES = 5
+
+
+def _strip_faces() -> np.ndarray:
+    """Front faces of one leaf: per station left/midrib/right vertices, then one tip vertex."""
+    faces = []
+    for s in range(_N_SEG - 1):
+        lf, md, rt = 3 * s, 3 * s + 1, 3 * s + 2
+        faces += [[lf, md, lf + 3], [md, md + 3, lf + 3], [md, rt, md + 3], [rt, rt + 3, md + 3]]
+    lf, md, rt, tip = 3 * _N_SEG - 3, 3 * _N_SEG - 2, 3 * _N_SEG - 1, 3 * _N_SEG
+    return np.array([*faces, [lf, md, tip], [md, rt, tip]], dtype=np.int64)
+
+
+def _tube_faces(sides: int, rings: int) -> np.ndarray:
+    """Outward faces of a tube of `rings` rings x `sides` vertices (ring-major)."""
+    j = np.arange(sides)
+    a = (np.arange(rings - 1)[:, None] * sides + j).ravel()
+    b = (np.arange(rings - 1)[:, None] * sides + (j + 1) % sides).ravel()
+    return np.concatenate([np.stack([a, b, b + sides], 1), np.stack([a, b + sides, a + sides], 1)])
+
+
+_LEAF_FACES = _strip_faces()
+_LEAF_NV = 3 * _N_SEG + 1
+_STALK_FACES = _tube_faces(_STALK_SIDES, 3)
+_BRANCH_FACES = np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4]])
+_EAR_FACES = np.array([[0, (k + 1) % 4 + 1, k + 1] for k in range(4)] + [[5, k + 1, (k + 1) % 4 + 1] for k in range(4)])
+_SPIKE_FACES = np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3]])
+
+
+def palette_texture() -> np.ndarray:
+    """The shared corn palette, (28, 32, 3) uint8 (rows x columns).
+
+    Columns (u) run over tint 0 (deep green) .. 1 (yellowed/dry). Rows (v, v = 0 is the first row) are
+    plant parts, 4 pixel rows each: 0 stalk, 1 leaf base, 2 leaf middle, 3 leaf tip, 4 tassel, 5 ear husk,
+    6 silk. Texcoords hit texel centres (see `_uv`), so linear filtering never blends across the border.
+    """
+    t = np.linspace(0.0, 1.0, _PALETTE_W)
+    keys = _PALETTE_KEYS
+    lo = keys[:, 0, None] + (keys[:, 1, None] - keys[:, 0, None]) * np.clip(2 * t, 0, 1)[None, :, None]
+    rows = np.where((t <= 0.5)[None, :, None], lo, keys[:, 1, None] + (keys[:, 2, None] - keys[:, 1, None])
+                    * np.clip(2 * t - 1, 0, 1)[None, :, None])
+    return np.repeat(np.round(rows).astype(np.uint8), _ROW_PX, axis=0)
+
+
+def _uv(tint: np.ndarray | float, row: np.ndarray | float) -> np.ndarray:
+    """Texcoords (..., 2) for tint in [0, 1] and a (fractional) palette row, at texel centres."""
+    tint, row = np.broadcast_arrays(np.asarray(tint, np.float64), np.asarray(row, np.float64))
+    u = (0.5 + np.clip(tint, 0, 1) * (_PALETTE_W - 1)) / _PALETTE_W
+    v = (np.clip(row, 0, _N_ROWS - 1) + 0.5) / _N_ROWS
+    return np.stack([u, v], -1)
+
+
+def _stage(height: float) -> float:
+    """Growth stage 0 (V6) .. 1 (mature) implied by plant height."""
+    return float(np.clip((height - _V6_HEIGHT) / (_MATURE_HEIGHT - _V6_HEIGHT), 0.0, 1.0))
+
+
+def sample_traits(rng: np.random.Generator, variety: CornVariety, height: float, tint: float) -> PlantTraits:
+    """One plant of `variety` at the growth stage implied by `height` (m), with per-plant jitter from `rng`.
+
+    Leaf count (~6 at 0.5 m .. 13-16 when mature), leaf length, width and stalk radius grow with the stage;
+    plants of at least `TASSEL_MIN_HEIGHT` have a tassel. `tint` is kept (clipped to [0, 1]).
+    """
+    st = _stage(height)
+    j = rng.normal(size=7)
+    return PlantTraits(
+        height=float(height),
+        stalk_radius=float(variety.stalk_radius * (0.45 + 0.55 * st) * (1 + 0.08 * j[0])),
+        leaf_count=int(np.clip(round(6 + 9 * st + 0.7 * j[1]), 4, 16)),
+        leaf_length=float(variety.leaf_length_scale * (0.36 + 0.6 * st) * (1 + 0.07 * j[2])),
+        leaf_width=float(variety.leaf_width * (0.55 + 0.45 * st) * (1 + 0.08 * j[3])),
+        leaf_droop=float(np.clip(variety.leaf_droop * (0.65 + 0.35 * st) + 0.06 * j[4], 0, 1)),
+        leaf_angle=float(np.clip(variety.leaf_angle + 0.06 * j[5], 0.2, 1.3)),
+        tint=float(np.clip(tint, 0, 1)),
+        tassel=height >= TASSEL_MIN_HEIGHT,
+    )
+
+
+def _leaves(tr: PlantTraits, rng: np.random.Generator, stalk_top: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Leaf vertices (L * _LEAF_NV, 3), their texcoords, and the ear leaf index."""
+    n = tr.leaf_count
+    q = np.arange(n) / max(n - 1, 1)  # node position, 0 = lowest leaf
+    z0 = stalk_top * (0.03 + 0.9 * q**1.25)
+    phi = rng.uniform(0, 2 * np.pi) + np.pi * np.arange(n) + rng.normal(0, 0.25, n)
+    length = tr.leaf_length * (0.6 + 0.4 * np.exp(-(((q - 0.5) / 0.35) ** 2))) * (1 + 0.06 * rng.normal(size=n))
+    width = tr.leaf_width * (0.75 + 0.25 * length / tr.leaf_length) * (1 + 0.06 * rng.normal(size=n))
+    th0 = tr.leaf_angle * (1.3 - 0.5 * q) + rng.normal(0, 0.08, n)
+    droop = np.clip(tr.leaf_droop * (0.7 + 0.6 * length / tr.leaf_length) + rng.normal(0, 0.06, n), 0, 1)
+    dth = np.clip(droop * (3.0 - th0), 0, 2.7 - th0)
+    bend = rng.normal(0, 0.08, n)
+
+    # Centreline in the leaf's vertical plane: the angle from vertical grows along the arc length.
+    sf = (np.arange(_N_FINE) + 0.5) / _N_FINE
+    thf = th0[:, None] + dth[:, None] * sf**1.2
+    step = length[:, None] / _N_FINE
+    rc = np.concatenate([np.zeros((n, 1)), np.cumsum(np.sin(thf) * step, 1)], 1)
+    zc = np.concatenate([np.zeros((n, 1)), np.cumsum(np.cos(thf) * step, 1)], 1)
+    idx = _LEAF_S * _N_FINE
+    i0 = np.minimum(idx.astype(int), _N_FINE - 1)
+    fr = idx - i0
+    rs = rc[:, i0] * (1 - fr) + rc[:, i0 + 1] * fr  # (L, S)
+    zs = zc[:, i0] * (1 - fr) + zc[:, i0 + 1] * fr
+    th = (th0[:, None] + dth[:, None] * _LEAF_S**1.2)[..., None]
+
+    d = np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], 1)[:, None]  # outward, (L, 1, 3)
+    b = np.stack([-np.sin(phi), np.cos(phi), np.zeros(n)], 1)[:, None]  # lateral
+    up = np.array([0.0, 0.0, 1.0])
+    nrm = -np.cos(th) * d + np.sin(th) * up  # leaf's upper-side normal, (L, S, 3)
+    roll = (rng.normal(0, 0.5, n)[:, None] * _LEAF_S)[..., None]  # the blade twists towards its tip
+    side, nrm = np.cos(roll) * b + np.sin(roll) * nrm, np.cos(roll) * nrm - np.sin(roll) * b
+    r_node = tr.stalk_radius * (1 - 0.5 * z0 / max(stalk_top, 1e-6))
+    centre = (
+        (r_node[:, None, None] + rs[..., None]) * d
+        + (z0[:, None, None] + zs[..., None]) * up
+        + (bend[:, None] * length[:, None] * _LEAF_S**2)[..., None] * b
+    )
+    half = (width[:, None] * _LEAF_W / 2)[..., None]
+    lat, lift = half * np.cos(_LEAF_FOLD)[:, None], half * np.sin(_LEAF_FOLD)[:, None]
+    left, right = centre + lat * side + lift * nrm, centre - lat * side + lift * nrm
+    body = np.stack([left[:, :-1], centre[:, :-1], right[:, :-1]], 2).reshape(n, -1, 3)
+    verts = np.concatenate([body, centre[:, -1:]], 1).reshape(-1, 3)
+
+    # Lowest leaves of mature plants are yellower; the palette ramps from leaf base to tip along each leaf.
+    senesce = 0.35 * np.clip(1 - np.arange(n) / 3, 0, 1) if tr.tassel else np.zeros(n)
+    tint = tr.tint + senesce + rng.normal(0, 0.04, n)
+    row = _LEAF_BASE + (_LEAF_TIP - _LEAF_BASE) * _LEAF_S
+    row_v = np.concatenate([np.repeat(row[:-1], 3), row[-1:]])
+    uv = _uv(tint[:, None], row_v[None, :]).reshape(-1, 2)
+    return verts, uv, int(round(0.45 * (n - 1)))
+
+
+def _tassel(tr: PlantTraits, rng: np.random.Generator, z_top: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Front-faced parts of the tassel (central spike, arching branches) as (vertices, faces) lists."""
+    span = tr.height - z_top
+    ang = np.arange(4) * 2 * np.pi / 3
+    spike = np.concatenate([np.stack([0.006 * np.cos(ang[:3]), 0.006 * np.sin(ang[:3]), np.full(3, z_top)], 1),
+                            [[0.0, 0.0, tr.height]]])
+    verts, faces = [spike], [_SPIKE_FACES]
+    k = _TASSEL_BRANCHES
+    psi = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(k) / k + rng.normal(0, 0.3, k)
+    zb = z_top + span * rng.uniform(0.1, 0.45, k)
+    lb = span * 0.55 * rng.uniform(0.8, 1.1, k)
+    for i in range(k):
+        d = np.array([np.cos(psi[i]), np.sin(psi[i]), 0.0])
+        b = np.array([-d[1], d[0], 0.0]) * 0.004
+        a1, a2 = 0.55 + rng.normal(0, 0.1), 1.5 + rng.normal(0, 0.2)
+        p0 = np.array([0.0, 0.0, zb[i]])
+        p1 = p0 + 0.5 * lb[i] * (np.sin(a1) * d + np.cos(a1) * np.array([0, 0, 1.0]))
+        p2 = p1 + 0.5 * lb[i] * (np.sin(a2) * d + np.cos(a2) * np.array([0, 0, 1.0]))
+        verts.append(np.stack([p0 + b, p0 - b, p1 + 0.8 * b, p1 - 0.8 * b, p2]))
+        faces.append(_BRANCH_FACES)
+    return verts, faces
+
+
+def _ear(tr: PlantTraits, rng: np.random.Generator, z: float, phi: float) -> np.ndarray:
+    """Ear (closed spindle) vertices: base, a ring of 4, tip; leaning out from the stalk at azimuth `phi`."""
+    lean = 0.35 + rng.normal(0, 0.08)
+    d = np.array([np.cos(phi), np.sin(phi), 0.0])
+    axis = np.sin(lean) * d + np.cos(lean) * np.array([0, 0, 1.0])
+    s1 = np.cross(axis, np.array([-d[1], d[0], 0.0]))
+    s2 = np.cross(axis, s1)
+    length = 0.2 * (1 + 0.1 * rng.normal())
+    base = tr.stalk_radius * d + np.array([0, 0, z])
+    ang = np.arange(4) * np.pi / 2
+    ring = base + 0.45 * length * axis + 0.025 * (np.cos(ang)[:, None] * s1 + np.sin(ang)[:, None] * s2)
+    return np.concatenate([base[None], ring, (base + length * axis)[None]])
+
+
+def plant_mesh(traits: PlantTraits, rng: np.random.Generator) -> MeshData:
+    """Low-poly mesh of one plant, base at the origin, max z = `traits.height`; randomness only from `rng`.
+
+    Leaves alternate ~180 deg (with jitter) up the stalk; about 20 triangles per leaf (both windings),
+    16 for the stalk, and on tasselled plants 33 for the tassel and 8 for the ear.
+    """
+    tr = traits
+    h = tr.height
+    z_top = 0.84 * h if tr.tassel else h * (0.35 + 0.35 * float(np.clip((h - _V6_HEIGHT) / 1.1, 0, 1)))
+
+    ang = np.arange(_STALK_SIDES) * 2 * np.pi / _STALK_SIDES + rng.uniform(0, np.pi)
+    rings = np.array([[0.0, 1.0], [0.5, 0.8], [1.0, 0.5]])  # (height fraction, radius fraction)
+    stalk = np.concatenate([
+        np.stack([tr.stalk_radius * f * np.cos(ang), tr.stalk_radius * f * np.sin(ang), np.full_like(ang, z * z_top)], 1)
+        for z, f in rings
+    ])
+    verts: list[np.ndarray] = [stalk]
+    faces: list[np.ndarray] = [_STALK_FACES]
+    uvs: list[np.ndarray] = [np.broadcast_to(_uv(tr.tint, _STALK), (len(stalk), 2))]
+
+    leaf_v, leaf_uv, ear_leaf = _leaves(tr, rng, z_top)
+    n = tr.leaf_count
+    front = (_LEAF_FACES[None] + _LEAF_NV * np.arange(n)[:, None, None]).reshape(-1, 3)
+    verts += [leaf_v, leaf_v]
+    faces += [front, front[:, ::-1]]
+    uvs += [leaf_uv, leaf_uv]
+
+    if tr.tassel:
+        tv, tf = _tassel(tr, rng, z_top)
+        for k, (v, f) in enumerate(zip(tv, tf, strict=True)):
+            verts.append(v)
+            faces.append(f)
+            uvs.append(np.broadcast_to(_uv(tr.tint, _TASSEL), (len(v), 2)))
+            if k:  # branches are flat ribbons: add the back side
+                verts.append(v)
+                faces.append(f[:, ::-1])
+                uvs.append(uvs[-1])
+        q = ear_leaf / max(n - 1, 1)
+        mid = leaf_v[ear_leaf * _LEAF_NV + 4]  # the ear leaf's midrib at its 2nd station
+        phi = float(np.arctan2(mid[1], mid[0]))
+        ear = _ear(tr, rng, z_top * (0.03 + 0.9 * q**1.25) + 0.02, phi)
+        verts.append(ear)
+        faces.append(_EAR_FACES)
+        uvs.append(_uv(tr.tint, np.array([_HUSK] * 5 + [_SILK])))
+
+    offsets = np.cumsum([0] + [len(v) for v in verts[:-1]])
+    vertices = np.concatenate(verts)
+    vertices[:, 2] *= h / vertices[:, 2].max()
+    return MeshData(
+        vertices=vertices.astype(np.float32),
+        faces=np.concatenate([f + o for f, o in zip(faces, offsets, strict=True)]).astype(np.int32),
+        texcoords=np.concatenate(uvs).astype(np.float32),
+    )
+
+
+def merge_meshes(meshes: Sequence[MeshData], positions: np.ndarray, yaws: np.ndarray) -> MeshData:
+    """Rotate each mesh about z by `yaws[i]` (rad), translate it to `positions[i]` ((k, 3) or (k, 2)), concatenate."""
+    pos = np.asarray(positions, np.float64)
+    if pos.shape[1] == 2:
+        pos = np.column_stack([pos, np.zeros(len(pos))])
+    counts = np.array([len(m.vertices) for m in meshes], dtype=np.int64)
+    v = np.concatenate([m.vertices for m in meshes]).astype(np.float64)
+    yaw = np.repeat(np.asarray(yaws, np.float64), counts)
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]]) + np.repeat(pos, counts, 0)
+    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    faces = np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)])
+    return MeshData(
+        vertices=out.astype(np.float32),
+        faces=faces.astype(np.int32),
+        texcoords=np.concatenate([m.texcoords for m in meshes]).astype(np.float32),
+    )
+
+
+def add_corn_assets(spec: mujoco.MjSpec, name: str = "corn") -> str:
+    """Add the palette texture and its material to `spec` (once) and return the material name."""
+    if spec.material(name) is None:
+        pal = palette_texture()
+        tex = spec.add_texture(
+            name=f"{name}_palette", type=mujoco.mjtTexture.mjTEXTURE_2D, width=pal.shape[1], height=pal.shape[0],
+            nchannel=3,
+        )
+        tex.data = pal.tobytes()  # the constructor's `data=` wants a list of ints; the attribute takes bytes
+        mat = spec.add_material(name=name, specular=0.1, shininess=0.2, reflectance=0.0)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"{name}_palette"
+    return name
+
+
+def add_mesh_geom(spec: mujoco.MjSpec, name: str, mesh: MeshData, material: str) -> None:
+    """Add `mesh` as a visual-only (no collision, group 1) world-body mesh geom named `name`."""
+    m = spec.add_mesh(name=name)
+    m.uservert = mesh.vertices.ravel()
+    m.userface = mesh.faces.ravel()
+    m.usertexcoord = mesh.texcoords.ravel()
+    m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # flat leaves: the default volume inertia fails
+    m.smoothnormal = True  # round stalk; leaf sides have separate vertices, so front/back normals don't cancel
+    spec.worldbody.add_geom(
+        name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, material=material,
+        contype=0, conaffinity=0, group=1,
+    )

@@ -1,0 +1,371 @@
+"""`CornRowTurn-v0`: a skid-steer robot leaves a corn row at the headland, turns and enters a target lane."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_rowturn.field import Field, generate_field, make_field_config
+from lerobot_rowturn.render import CameraRig
+from lerobot_rowturn.task import PHASE_NAMES, Phase, RowTurnRules, Task, valid_start_lanes
+from lerobot_rowturn.world import CAMERAS, World, build_world
+
+V_MAX = 1.0
+"""Largest commanded forward speed (m/s), either way."""
+OMEGA_MAX = 6.0
+"""Largest commanded yaw rate (rad/s), as the paper's MPC bound."""
+WHEEL_RADIUS = 0.09
+TRACK = 0.27
+"""Distance (m) between the left and right wheel centres."""
+INITIAL_CONDITIONS = ("in_row", "row_end")
+SETTLE_S = 0.2
+CONTACT_GAP_S = 0.5
+"""A stalk touched again after this long without contact counts as a new contact."""
+NOISE_BANK = 8
+
+
+def _choices(name: str, value: Any, allowed: Sequence[Any]) -> tuple[Any, ...]:
+    """A fixed value or a sequence of values to draw from, each checked against ``allowed``."""
+    values = tuple(value) if isinstance(value, list | tuple) else (value,)
+    bad = [v for v in values if v not in allowed]
+    if not values or bad:
+        raise ValueError(f"{name} must be one of {list(allowed)} or a list of them, got {value!r}")
+    return values
+
+
+class CornRowTurnEnv(gym.Env):
+    """Leave a corn row, turn at the headland and enter the target lane, seen through three RGB cameras.
+
+    ## Action space
+    ``Box([-1, -6], [1, 6], float32)``: commanded body twist ``[v (m/s), omega (rad/s)]``, sent at the control
+    rate to four wheel-velocity actuators as skid-steer wheel speeds ``(v -+ omega * 0.135) / 0.09``.
+    Out-of-range values are clipped; NaN, inf or a wrong shape raise ``ValueError`` and change nothing.
+    Wheels slip, so the real yaw rate is a fraction of ``omega`` (see the README).
+
+    ## Observation space
+    ``{"pixels": {"front", "left", "right": uint8 (H, W, 3)}, "agent_pos": float32 (2,)}``, where
+    ``agent_pos`` is the measured ``[v, omega]`` with odometry noise.
+
+    ## Rewards, success and termination
+    Reward is 1 on the step that succeeds, else 0. Success: the robot's centre is 2 m inside the target
+    lane, heading along it. Failures: a wrong lane entered, stuck (moved < 0.1 m in 2 s), out of the field.
+    ``terminated`` is true at success and at failure; the time limit is the registration's
+    ``max_episode_steps``.
+
+    ## Info
+    ``is_success``, ``phase`` (``start_row`` / ``headland_turn`` / ``target_row``), ``lane``, ``pose``
+    ``[x, y, yaw]``, ``velocity`` (true ``[v, omega]``), ``contacts`` (stalk contact onsets so far),
+    ``plants_hit`` (distinct stalks touched), ``in_contact``, ``distance`` (m travelled), ``termination``
+    (``""``, ``success``, ``wrong_lane``, ``stuck``, ``out_of_field``) and ``task``.
+
+    ## Arguments
+    ``preset`` (field preset, ``default`` or ``paper``) and any `FieldConfig` parameter as a keyword;
+    ``direction``, ``rows_to_skip``, ``start_lane`` (None: any valid lane) and ``initial_condition``
+    (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
+    widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
+    ``camera_hfov_deg``; ``camera_noise``; ``render_birdseye``. ``reset(options=...)`` accepts
+    ``direction``, ``rows_to_skip``, ``start_lane`` and ``initial_condition`` for that episode.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        preset: str = "default",
+        *,
+        direction: str | Sequence[str] = "left",
+        rows_to_skip: int | Sequence[int] = 1,
+        start_lane: int | None = None,
+        initial_condition: str | Sequence[str] = ("in_row", "row_end"),
+        init_noise_scale: float = 1.0,
+        control_hz: int = 10,
+        image_height: int = 96,
+        image_width: int = 128,
+        camera_hfov_deg: float = 90.0,
+        camera_noise: bool = True,
+        odometry_noise: tuple[float, float] = (0.01, 0.03),
+        render_mode: str | None = None,
+        render_birdseye: bool = True,
+        **field_params: Any,
+    ) -> None:
+        self.field_config = make_field_config(preset, **field_params)
+        self.preset = preset
+        self._directions = _choices("direction", direction, ("left", "right"))
+        self._skips = _choices("rows_to_skip", rows_to_skip, (0, 1, 2, 3))
+        self._inits = _choices("initial_condition", initial_condition, INITIAL_CONDITIONS)
+        self._start_lane = start_lane
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not 1 <= control_hz <= 50:
+            raise ValueError(f"control_hz must be in 1..50, got {control_hz}")
+        if not (16 <= image_height <= 1024 and 16 <= image_width <= 1024):
+            raise ValueError(f"image size must be within 16..1024 pixels, got {image_height}x{image_width}")
+        if not 20.0 <= camera_hfov_deg <= 150.0:
+            raise ValueError(f"camera_hfov_deg must be in [20, 150], got {camera_hfov_deg}")
+        if init_noise_scale < 0:
+            raise ValueError(f"init_noise_scale must be >= 0, got {init_noise_scale}")
+        self.render_mode = render_mode
+        self.init_noise_scale = float(init_noise_scale)
+        self.control_dt = 1.0 / control_hz
+        self.image_size = (image_height, image_width)
+        self.camera_hfov_deg = float(camera_hfov_deg)
+        self.camera_noise = camera_noise
+        self.odometry_noise = np.asarray(odometry_noise, dtype=np.float64)
+        self.render_birdseye = render_birdseye
+        self.metadata = {**self.metadata, "render_fps": control_hz}
+
+        image = spaces.Box(0, 255, (image_height, image_width, 3), np.uint8)
+        self.observation_space = spaces.Dict(
+            {
+                "pixels": spaces.Dict({cam: image for cam in CAMERAS}),
+                "agent_pos": spaces.Box(-np.inf, np.inf, (2,), np.float32),
+            }
+        )
+        self.action_space = spaces.Box(
+            np.array([-V_MAX, -OMEGA_MAX], np.float32), np.array([V_MAX, OMEGA_MAX], np.float32)
+        )
+        self.world: World | None = None
+        self.data: mujoco.MjData | None = None
+        self.task: Task | None = None
+        self.rules: RowTurnRules | None = None
+        self._rig: CameraRig | None = None
+        self._images: np.ndarray | None = None
+        self.task_description = ""
+
+    # -- gymnasium API ----------------------------------------------------------------------------------
+
+    @property
+    def field(self) -> Field:
+        if self.world is None:
+            raise RuntimeError("call reset() first")
+        return self.world.field
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"direction", "rows_to_skip", "start_lane", "initial_condition"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
+        rng = self.np_random
+        directions = _choices("direction", options.get("direction", self._directions), ("left", "right"))
+        skips = _choices("rows_to_skip", options.get("rows_to_skip", self._skips), (0, 1, 2, 3))
+        inits = _choices("initial_condition", options.get("initial_condition", self._inits), INITIAL_CONDITIONS)
+        direction = directions[int(rng.integers(len(directions)))]
+        skip = int(skips[int(rng.integers(len(skips)))])
+        init = inits[int(rng.integers(len(inits)))]
+
+        field = generate_field(self.field_config, rng)
+        start_lane = options.get("start_lane", self._start_lane)
+        if start_lane is None:
+            lanes = valid_start_lanes(field.num_lanes, direction, skip)
+            if not lanes:
+                raise ValueError(f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes")
+            start_lane = lanes[int(rng.integers(len(lanes)))]
+        task = Task(int(start_lane), direction, skip)
+        self.rules = RowTurnRules(field, task, self.control_dt)  # validates the task against the field
+        self.task, self.task_description = task, task.describe()
+        self.initial_condition = init
+
+        self.world = build_world(
+            field,
+            rng,
+            image_size=self.image_size,
+            camera_hfov_deg=self.camera_hfov_deg,
+            birdseye_size=2 * self.image_size[0],
+        )
+        model = self.world.model
+        self.data = mujoco.MjData(model)
+        self._randomise_appearance(model, rng)
+        x, y, yaw = self._initial_pose(field, task, init, rng)
+        self.data.qpos[:3] = [x, y, 0.01]
+        self.data.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        mujoco.mj_forward(model, self.data)
+        mujoco.mj_step(model, self.data, nstep=round(SETTLE_S / model.opt.timestep))
+        self.data.time = 0.0
+        self.initial_pose = np.array([x, y, yaw])
+
+        self._substeps = max(1, round(self.control_dt / model.opt.timestep))
+        self._last_touch = np.full(len(field.plants), -np.inf)
+        self._contacts = 0
+        self._distance = 0.0
+        self._last_xy = self.data.qpos[:2].copy()
+        self._trajectory = [self.pose]
+        status = self.rules.reset(*self.pose[:2])
+        self._status = status
+        return self._observation(), self._info(status, in_contact=False)
+
+    def step(self, action):
+        command = self._validated(action)
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        model, data = self.world.model, self.data
+        v, omega = command
+        left = (v - omega * TRACK / 2) / WHEEL_RADIUS
+        right = (v + omega * TRACK / 2) / WHEEL_RADIUS
+        data.ctrl[:] = [left, left, right, right]
+        in_contact = False
+        for _ in range(self._substeps):
+            mujoco.mj_step(model, data)
+            in_contact |= self._update_contacts()
+        pose = self.pose
+        self._distance += float(np.linalg.norm(pose[:2] - self._last_xy))
+        self._last_xy = pose[:2].copy()
+        self._trajectory.append(pose)
+        status = self.rules.update(*pose)
+        self._status = status
+        terminated = status.success or status.failure is not None
+        reward = 1.0 if status.success else 0.0
+        return self._observation(), reward, terminated, False, self._info(status, in_contact, command)
+
+    def render(self) -> np.ndarray | None:
+        """The three cameras side by side (left, front, right), with a bird's-eye view on the right."""
+        if self.render_mode != "rgb_array" or self._images is None:
+            return None
+        h, w = self.image_size
+        scale = max(1, 192 // h)
+        cams = np.concatenate([self._images[1], self._images[0], self._images[2]], axis=1)
+        frame = cv2.resize(cams, (3 * w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+        if self.render_birdseye:
+            frame = np.concatenate([frame, self.birdseye(h * scale)], axis=1)
+        return frame
+
+    def close(self) -> None:
+        if self._rig is not None:
+            self._rig.close()
+            self._rig = None
+
+    # -- privileged state ---------------------------------------------------------------------------------
+
+    @property
+    def pose(self) -> np.ndarray:
+        """True ``[x, y, yaw]`` of the robot's base."""
+        q = self.data.qpos
+        yaw = np.arctan2(2 * (q[3] * q[6] + q[4] * q[5]), 1 - 2 * (q[5] ** 2 + q[6] ** 2))
+        return np.array([q[0], q[1], yaw])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """True body-frame ``[v, omega]``."""
+        return np.array([self.data.sensordata[0], self.data.sensordata[5]])
+
+    @property
+    def trajectory(self) -> np.ndarray:
+        """(T, 3) poses since reset."""
+        return np.array(self._trajectory)
+
+    def birdseye(self, size: int) -> np.ndarray:
+        """A top-down render of the headland end of the field, with the target lane marked."""
+        f = self.field
+        half = 0.5 * max(f.row_y[-1] - f.row_y[0] + 1.0, 5.0)
+        centre = np.array([f.headland_x - half + 1.5, 0.5 * (f.row_y[0] + f.row_y[-1]), 0.0])
+        fovy = self.world.model.vis.global_.fovy
+        distance = half / np.tan(np.deg2rad(fovy) / 2)
+        img = self._camera_rig().render_birdseye(self.world.model, self.data, centre, distance, size)
+
+        def px(x: float, y: float) -> tuple[int, int]:  # world (x, y) -> image (col, row); +x is up
+            return (int(size / 2 - (y - centre[1]) / half * size / 2), int(size / 2 - (x - centre[0]) / half * size / 2))
+
+        lane = self.task.target_lane
+        y0, y1 = f.row_y[lane] + 0.12, f.row_y[lane + 1] - 0.12
+        x1 = f.lane_end_x(lane)
+        overlay = img.copy()
+        cv2.rectangle(overlay, px(x1 - 2.0, y0), px(x1, y1), (255, 200, 0), -1)
+        img = cv2.addWeighted(overlay, 0.35, img, 0.65, 0)
+        pts = np.array([px(x, y) for x, y, _ in self._trajectory], np.int32)
+        cv2.polylines(img, [pts], False, (255, 60, 60), 1)
+        return img
+
+    # -- internals ----------------------------------------------------------------------------------------
+
+    def _validated(self, action) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"action must be a numeric array of shape (2,) [v, omega], got {action!r}") from e
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) [v, omega], got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return np.clip(a, self.action_space.low, self.action_space.high)
+
+    def _camera_rig(self) -> CameraRig:
+        if self._rig is None:
+            self._rig = CameraRig(CAMERAS, *self.image_size)
+        return self._rig
+
+    def _randomise_appearance(self, model: mujoco.MjModel, rng: np.random.Generator) -> None:
+        sun = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, "sun")
+        elevation, azimuth = rng.uniform(np.deg2rad(30), np.deg2rad(80)), rng.uniform(0, 2 * np.pi)
+        model.light_dir[sun] = -np.array(
+            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+        )
+        warmth = rng.uniform(-0.05, 0.08)
+        model.light_diffuse[sun] = rng.uniform(0.55, 0.9) * np.array([1.0 + warmth, 1.0, 1.0 - warmth])
+        model.vis.headlight.ambient[:] = rng.uniform(0.25, 0.45)
+        if self.camera_noise:  # exposure and white balance per episode, sensor noise per frame
+            gain = rng.uniform(0.85, 1.15) * rng.uniform(0.95, 1.05, 3)
+            self._lut = np.clip(np.arange(256)[None, :, None] * gain, 0, 255).astype(np.uint8)  # (1, 256, 3)
+            shape = (NOISE_BANK, len(CAMERAS), *self.image_size, 3)
+            self._noise = (rng.standard_normal(shape, np.float32) * rng.uniform(1.0, 5.0)).astype(np.int16)
+
+    def _initial_pose(self, field: Field, task: Task, init: str, rng: np.random.Generator) -> tuple[float, ...]:
+        end = field.lane_end_x(task.start_lane)
+        s = self.init_noise_scale
+        if init == "in_row":  # the paper's: 3.5-4 m before the row end, +-0.13 m, +-5 deg
+            back, lateral, yaw = rng.uniform(3.5, 4.0), 0.13 * s, np.deg2rad(5.0) * s
+        else:  # row_end: the robot's front at the end of the row
+            back, lateral, yaw = rng.uniform(0.25, 0.5), 0.08 * s, np.deg2rad(5.0) * s
+        lateral = min(lateral, 0.2)
+        return (
+            float(end - back),
+            float(field.lane_y[task.start_lane] + rng.uniform(-lateral, lateral)),
+            float(rng.uniform(-yaw, yaw)),
+        )
+
+    def _update_contacts(self) -> bool:
+        """Track stalk contacts after one physics step; True if any stalk is touched."""
+        d, n = self.data, len(self._last_touch)
+        if not d.ncon:
+            return False
+        ids = d.contact.geom[: d.ncon].ravel() - self.world.plant_geom0
+        touching = np.unique(ids[(ids >= 0) & (ids < n)])
+        self._contacts += int(np.sum(d.time - self._last_touch[touching] > CONTACT_GAP_S))
+        self._last_touch[touching] = d.time
+        return bool(len(touching))
+
+    def _observation(self) -> dict[str, Any]:
+        images = self._camera_rig().render(self.world.model, self.data)
+        self._images = images
+        rng = self.np_random
+        if self.camera_noise:
+            toned = cv2.LUT(images.reshape(-1, images.shape[2], 3), self._lut).reshape(images.shape)
+            noisy = toned.astype(np.int16) + self._noise[int(rng.integers(NOISE_BANK))]
+            images = np.clip(noisy, 0, 255).astype(np.uint8)
+        odometry = self.velocity + rng.normal(0.0, 1.0, 2) * self.odometry_noise
+        return {
+            "pixels": {cam: images[i] for i, cam in enumerate(CAMERAS)},
+            "agent_pos": odometry.astype(np.float32),
+        }
+
+    def _info(self, status, in_contact: bool, command: np.ndarray | None = None) -> dict[str, Any]:
+        termination = "success" if status.success else (status.failure or "")
+        return {
+            "is_success": bool(status.success),
+            "phase": PHASE_NAMES[Phase(status.phase)],
+            "lane": int(status.lane),
+            "pose": self.pose,
+            "velocity": self.velocity,
+            "command": np.zeros(2) if command is None else command,
+            "contacts": int(self._contacts),
+            "plants_hit": int(np.isfinite(self._last_touch).sum()),
+            "in_contact": bool(in_contact),
+            "distance": float(self._distance),
+            "termination": termination,
+            "task": self.task_description,
+        }

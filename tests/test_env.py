@@ -1,0 +1,218 @@
+"""CornRowTurn-v0: registration, gymnasium contract, determinism, task rules through the real simulator."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import lerobot_rowturn
+from lerobot_rowturn.env import CornRowTurnEnv
+
+SMALL = {"image_height": 48, "image_width": 64}
+
+
+@pytest.fixture
+def env():
+    e = CornRowTurnEnv(**SMALL)
+    yield e
+    e.close()
+
+
+def teleport(env: CornRowTurnEnv, x: float, y: float, yaw: float):
+    """Put the robot at a pose at rest and advance one control step with a zero command."""
+    d = env.data
+    d.qpos[:3] = [x, y, 0.01]
+    d.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+    d.qvel[:] = 0
+    return env.step(np.zeros(2, np.float32))
+
+
+def test_registration_both_routes():
+    e1 = gym.make("CornRowTurn-v0", **SMALL)
+    e2 = gym.make("lerobot_rowturn:CornRowTurn-v0", **SMALL)
+    assert isinstance(e1.unwrapped, CornRowTurnEnv) and isinstance(e2.unwrapped, CornRowTurnEnv)
+    assert e1.spec.max_episode_steps == lerobot_rowturn.MAX_EPISODE_STEPS
+    e1.close()
+    e2.close()
+
+
+def test_gymnasium_env_checker(env):
+    check_env(env, skip_render_check=False)
+
+
+def test_observation_layout_and_info(env):
+    obs, info = env.reset(seed=3)
+    assert set(obs) == {"pixels", "agent_pos"}
+    assert set(obs["pixels"]) == {"front", "left", "right"}
+    for img in obs["pixels"].values():
+        assert img.dtype == np.uint8 and img.shape == (48, 64, 3)
+        assert img.std() > 5, "camera image looks blank"
+    assert obs["agent_pos"].dtype == np.float32 and obs["agent_pos"].shape == (2,)
+    assert obs in env.observation_space
+    assert info["is_success"] is False and info["phase"] == "start_row"
+    assert info["lane"] == env.task.start_lane and info["contacts"] == 0
+    assert env.task_description == "turn left, skip 1 row"
+    assert env.metadata["render_fps"] == 10
+
+
+def test_same_seed_same_episode():
+    runs = []
+    for _ in range(2):
+        e = CornRowTurnEnv(**SMALL)
+        obs, info = e.reset(seed=11)
+        trace = [(obs, info)]
+        for k in range(6):
+            trace.append(e.step(np.array([0.4, 1.5 * np.sin(k)], np.float32)))
+        runs.append(trace)
+        e.close()
+    for a, b in zip(*runs, strict=True):
+        for x, y in zip(a, b, strict=True):
+            if isinstance(x, dict):
+                assert x.keys() == y.keys()
+                for k in x:
+                    if isinstance(x[k], dict):
+                        for cam in x[k]:
+                            np.testing.assert_array_equal(x[k][cam], y[k][cam])
+                    else:
+                        np.testing.assert_array_equal(x[k], y[k])
+            else:
+                assert x == y
+
+
+def test_different_seeds_different_fields(env):
+    env.reset(seed=1)
+    a = env.field.plants.xy.copy()
+    env.reset(seed=2)
+    assert a.shape != env.field.plants.xy.shape or not np.allclose(a, env.field.plants.xy)
+
+
+@pytest.mark.parametrize("cross_row_prob, expected", [(1.0, "stuck"), (0.0, "out_of_field")])
+def test_straight_driving_never_succeeds_and_ends(cross_row_prob, expected):
+    e = CornRowTurnEnv(cross_row_prob=cross_row_prob, initial_condition="row_end", init_noise_scale=0.0, **SMALL)
+    e.reset(seed=5)
+    for _ in range(200):
+        _, _, terminated, _, info = e.step(np.array([0.6, 0.0], np.float32))
+        assert not info["is_success"]
+        if terminated:
+            break
+    assert terminated and info["termination"] == expected
+    e.close()
+
+
+def _kinematic_turn(env: CornRowTurnEnv, target_lane: int):
+    """Teleport along a U-turn from the start lane into ``target_lane`` and 2.6 m down it."""
+    f, t = env.field, env.task
+    y0, y1 = f.lane_y[t.start_lane], f.lane_y[target_lane]
+    x_end = max(f.lane_end_x(t.start_lane), f.lane_end_x(target_lane)) + 0.4
+    path = [(x, y0, 0.0) for x in np.arange(env.pose[0], x_end, 0.25)]
+    for a in np.linspace(0, np.pi, 12):
+        path.append((x_end + 0.3 * np.sin(a), y0 + (y1 - y0) * (1 - np.cos(a)) / 2, np.sign(y1 - y0) * a))
+    path += [(x, y1, np.pi) for x in np.arange(x_end, f.lane_end_x(target_lane) - 2.6, -0.25)]
+    for pose in path:
+        _, reward, terminated, _, info = teleport(env, *pose)
+        if terminated:
+            return reward, info
+    return reward, info
+
+
+def test_kinematic_path_into_target_lane_succeeds(env):
+    env.reset(seed=7, options={"start_lane": 1, "direction": "left", "rows_to_skip": 1})
+    reward, info = _kinematic_turn(env, env.task.target_lane)
+    assert info["is_success"] and info["termination"] == "success" and reward == 1.0
+    assert info["phase"] == "target_row" and info["lane"] == 3
+
+
+def test_kinematic_path_into_wrong_lane_fails(env):
+    env.reset(seed=7, options={"start_lane": 1, "direction": "left", "rows_to_skip": 1})
+    reward, info = _kinematic_turn(env, env.task.target_lane + 1)
+    assert not info["is_success"] and info["termination"] == "wrong_lane" and reward == 0.0
+
+
+def test_right_turn_task(env):
+    env.reset(seed=8, options={"start_lane": 4, "direction": "right", "rows_to_skip": 2})
+    assert env.task.target_lane == 1 and env.task_description == "turn right, skip 2 rows"
+    _, info = _kinematic_turn(env, 1)
+    assert info["is_success"]
+
+
+def test_crash_into_row_counts_contacts_and_robot_backs_out(env):
+    env.reset(seed=2, options={"initial_condition": "in_row"})
+    x, y = env.pose[0], env.field.lane_y[env.task.start_lane]
+    start = np.array([x, y])
+    teleport(env, x, y, np.deg2rad(60))  # veer towards the left row, 0.38 m away
+    for _ in range(12):
+        _, _, terminated, _, info = env.step(np.array([0.4, 0.0], np.float32))
+        assert not terminated
+    assert info["contacts"] >= 1 and info["plants_hit"] >= 1
+    pushed = env.pose[1] - start[1]
+    assert 0.05 < pushed < 0.6, f"robot moved {pushed:.2f} m towards the row"
+    for _ in range(10):
+        _, _, terminated, _, info = env.step(np.array([-0.4, 0.0], np.float32))
+    assert not terminated
+    assert env.pose[1] - start[1] < pushed - 0.2, "robot could not back out of the row"
+    assert not info["in_contact"]
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        ([np.nan, 0.0], "finite"),
+        ([0.1, np.inf], "finite"),
+        ([0.1, 0.2, 0.3], "shape"),
+        ([[0.1, 0.2]], "shape"),
+        ("fast", "numeric"),
+    ],
+)
+def test_bad_actions_raise_and_change_nothing(env, action, message):
+    env.reset(seed=4)
+    qpos, time = env.data.qpos.copy(), env.data.time
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    np.testing.assert_array_equal(env.data.qpos, qpos)
+    assert env.data.time == time
+
+
+def test_out_of_range_actions_are_clipped(env):
+    env.reset(seed=4)
+    _, _, _, _, info = env.step(np.array([5.0, -50.0], np.float32))
+    np.testing.assert_allclose(info["command"], [1.0, -6.0])
+
+
+def test_skid_steer_yaw_lags_command(env):
+    env.reset(seed=6, options={"initial_condition": "row_end"})
+    teleport(env, env.field.headland_x + 0.5, env.field.lane_y[2], 0.0)
+    rates = [env.step(np.array([0.0, 3.0], np.float32))[4]["velocity"][1] for _ in range(8)]
+    gain = np.mean(rates[3:]) / 3.0
+    assert 0.1 < gain < 0.5, f"effective yaw-rate gain {gain:.2f}"
+
+
+def test_render_returns_one_frame():
+    e = CornRowTurnEnv(render_mode="rgb_array", **SMALL)
+    e.reset(seed=0)
+    frame = e.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+    assert frame.shape[1] > 3 * frame.shape[0]  # three cameras side by side plus the bird's-eye view
+    e.close()
+
+
+def test_bad_kwargs_raise_clear_errors():
+    with pytest.raises(ValueError, match="unknown field preset"):
+        CornRowTurnEnv(preset="nope")
+    with pytest.raises(ValueError, match="unknown field parameter"):
+        CornRowTurnEnv(row_spaceing=0.7)
+    with pytest.raises(ValueError, match="direction"):
+        CornRowTurnEnv(direction="up")
+    with pytest.raises(ValueError, match="target lane"):
+        CornRowTurnEnv(start_lane=5, **SMALL).reset(seed=0)
+
+
+def test_async_vector_env_steps(monkeypatch):
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    envs = gym.vector.AsyncVectorEnv(
+        [lambda: gym.make("lerobot_rowturn:CornRowTurn-v0", **SMALL)] * 2, context="forkserver"
+    )
+    obs, info = envs.reset(seed=[0, 1])
+    assert obs["pixels"]["front"].shape == (2, 48, 64, 3)
+    obs, reward, terminated, truncated, info = envs.step(np.array([[0.3, 0.0], [0.3, 1.0]], np.float32))
+    assert obs["agent_pos"].shape == (2, 2) and info["is_success"].shape == (2,)
+    envs.close()
