@@ -32,11 +32,21 @@ class CornVariety:
 
 
 VARIETIES: tuple[CornVariety, ...] = (
-    CornVariety("dent", leaf_width=0.09, leaf_droop=0.5, leaf_angle=0.65, leaf_length_scale=1.0, stalk_radius=0.013),
-    CornVariety("erect", leaf_width=0.08, leaf_droop=0.25, leaf_angle=0.42, leaf_length_scale=0.95, stalk_radius=0.012),
-    CornVariety("droopy", leaf_width=0.1, leaf_droop=0.8, leaf_angle=0.8, leaf_length_scale=1.05, stalk_radius=0.014),
-    CornVariety("flint", leaf_width=0.072, leaf_droop=0.45, leaf_angle=0.6, leaf_length_scale=0.9, stalk_radius=0.010),
-    CornVariety("silage", leaf_width=0.095, leaf_droop=0.6, leaf_angle=0.7, leaf_length_scale=1.12, stalk_radius=0.015),
+    CornVariety(
+        "dent", leaf_width=0.09, leaf_droop=0.5, leaf_angle=0.65, leaf_length_scale=1.0, stalk_radius=0.013
+    ),
+    CornVariety(
+        "erect", leaf_width=0.08, leaf_droop=0.25, leaf_angle=0.42, leaf_length_scale=0.95, stalk_radius=0.012
+    ),
+    CornVariety(
+        "droopy", leaf_width=0.1, leaf_droop=0.8, leaf_angle=0.8, leaf_length_scale=1.05, stalk_radius=0.014
+    ),
+    CornVariety(
+        "flint", leaf_width=0.072, leaf_droop=0.45, leaf_angle=0.6, leaf_length_scale=0.9, stalk_radius=0.010
+    ),
+    CornVariety(
+        "silage", leaf_width=0.095, leaf_droop=0.6, leaf_angle=0.7, leaf_length_scale=1.12, stalk_radius=0.015
+    ),
 )
 
 
@@ -123,7 +133,9 @@ _LEAF_FACES = _strip_faces()
 _LEAF_NV = 3 * _N_SEG + 1
 _STALK_FACES = _tube_faces(_STALK_SIDES, 3)
 _BRANCH_FACES = np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4]])
-_EAR_FACES = np.array([[0, (k + 1) % 4 + 1, k + 1] for k in range(4)] + [[5, k + 1, (k + 1) % 4 + 1] for k in range(4)])
+_EAR_FACES = np.array(
+    [[0, (k + 1) % 4 + 1, k + 1] for k in range(4)] + [[5, k + 1, (k + 1) % 4 + 1] for k in range(4)]
+)
 _SPIKE_FACES = np.array([[0, 1, 3], [1, 2, 3], [2, 0, 3]])
 
 
@@ -137,8 +149,11 @@ def palette_texture() -> np.ndarray:
     t = np.linspace(0.0, 1.0, _PALETTE_W)
     keys = _PALETTE_KEYS
     lo = keys[:, 0, None] + (keys[:, 1, None] - keys[:, 0, None]) * np.clip(2 * t, 0, 1)[None, :, None]
-    rows = np.where((t <= 0.5)[None, :, None], lo, keys[:, 1, None] + (keys[:, 2, None] - keys[:, 1, None])
-                    * np.clip(2 * t - 1, 0, 1)[None, :, None])
+    rows = np.where(
+        (t <= 0.5)[None, :, None],
+        lo,
+        keys[:, 1, None] + (keys[:, 2, None] - keys[:, 1, None]) * np.clip(2 * t - 1, 0, 1)[None, :, None],
+    )
     return np.repeat(np.round(rows).astype(np.uint8), _ROW_PX, axis=0)
 
 
@@ -162,7 +177,7 @@ def sample_traits(rng: np.random.Generator, variety: CornVariety, height: float,
     plants of at least `TASSEL_MIN_HEIGHT` have a tassel. `tint` is kept (clipped to [0, 1]).
     """
     st = _stage(height)
-    j = rng.normal(size=7)
+    j = rng.normal(size=6)
     return PlantTraits(
         height=float(height),
         stalk_radius=float(variety.stalk_radius * (0.45 + 0.55 * st) * (1 + 0.08 * j[0])),
@@ -176,18 +191,86 @@ def sample_traits(rng: np.random.Generator, variety: CornVariety, height: float,
     )
 
 
-def _leaves(tr: PlantTraits, rng: np.random.Generator, stalk_top: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """Leaf vertices (L * _LEAF_NV, 3), their texcoords, and the ear leaf index."""
-    n = tr.leaf_count
-    q = np.arange(n) / max(n - 1, 1)  # node position, 0 = lowest leaf
-    z0 = stalk_top * (0.03 + 0.9 * q**1.25)
-    phi = rng.uniform(0, 2 * np.pi) + np.pi * np.arange(n) + rng.normal(0, 0.25, n)
-    length = tr.leaf_length * (0.6 + 0.4 * np.exp(-(((q - 0.5) / 0.35) ** 2))) * (1 + 0.06 * rng.normal(size=n))
-    width = tr.leaf_width * (0.75 + 0.25 * length / tr.leaf_length) * (1 + 0.06 * rng.normal(size=n))
-    th0 = tr.leaf_angle * (1.3 - 0.5 * q) + rng.normal(0, 0.08, n)
-    droop = np.clip(tr.leaf_droop * (0.7 + 0.6 * length / tr.leaf_length) + rng.normal(0, 0.06, n), 0, 1)
-    dth = np.clip(droop * (3.0 - th0), 0, 2.7 - th0)
+def _xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Broadcast x, y, z and stack them into (..., 3)."""
+    return np.stack(np.broadcast_arrays(x, y, z), -1)
+
+
+class _Builder:
+    """Collects instanced parts (vertices, uv, plant index, template faces) and assembles one mesh."""
+
+    def __init__(self, n_plants: int) -> None:
+        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.zmax = np.zeros(n_plants)
+
+    def add(self, verts: np.ndarray, uv: np.ndarray, pid: np.ndarray, faces: np.ndarray, both: bool) -> None:
+        """Add instances: verts (N, k, 3), uv broadcastable to (N, k, 2), pid (N,), faces (f, 3) into k.
+
+        `both` adds a back side (reversed winding, own vertices so that the computed normals face out).
+        """
+        np.maximum.at(self.zmax, pid, verts[..., 2].max(1))
+        uv = np.broadcast_to(uv, (*verts.shape[:2], 2))
+        self.parts.append((verts, uv, pid, faces))
+        if both:
+            self.parts.append((verts, uv, pid, faces[:, ::-1]))
+
+    def mesh(self, heights: np.ndarray) -> tuple[MeshData, np.ndarray]:
+        """The assembled mesh, each plant's z scaled so its top is at `heights`, and each vertex's plant."""
+        verts, uvs, pids, faces, base = [], [], [], [], 0
+        for v, uv, pid, f in self.parts:
+            n, k = v.shape[:2]
+            verts.append(v.reshape(-1, 3))
+            uvs.append(uv.reshape(-1, 2))
+            pids.append(np.repeat(pid, k))
+            faces.append((f[None] + (base + k * np.arange(n))[:, None, None]).reshape(-1, 3))
+            base += n * k
+        vertices, pid = np.concatenate(verts), np.concatenate(pids)
+        vertices[:, 2] *= (heights / self.zmax)[pid]
+        mesh = MeshData(
+            vertices=vertices.astype(np.float32),
+            faces=np.concatenate(faces).astype(np.int32),
+            texcoords=np.concatenate(uvs).astype(np.float32),
+        )
+        return mesh, pid
+
+
+def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> tuple[MeshData, np.ndarray]:
+    """All plants at the origin as one mesh (vectorised over plants), and each vertex's plant index."""
+    n_p = len(traits)
+    h, r0, ll, wid, droop, angle, tint = (
+        np.array([getattr(t, k) for t in traits], np.float64)
+        for k in ("height", "stalk_radius", "leaf_length", "leaf_width", "leaf_droop", "leaf_angle", "tint")
+    )
+    cnt = np.array([t.leaf_count for t in traits], np.int64)
+    tas = np.array([t.tassel for t in traits], bool)
+    z_top = np.where(tas, 0.84 * h, h * (0.35 + 0.35 * np.clip((h - _V6_HEIGHT) / 1.1, 0, 1)))
+    up = np.array([0.0, 0.0, 1.0])
+    out = _Builder(n_p)
+    plants = np.arange(n_p)
+
+    # Stalk: a tapered square tube (smooth normals make it look round).
+    ang = np.arange(_STALK_SIDES) * 2 * np.pi / _STALK_SIDES + rng.uniform(0, np.pi, (n_p, 1, 1))
+    rad = r0[:, None, None] * np.array([1.0, 0.8, 0.5])[:, None]
+    zr = z_top[:, None, None] * np.array([0.0, 0.5, 1.0])[:, None]
+    stalk = _xyz(rad * np.cos(ang), rad * np.sin(ang), zr).reshape(n_p, -1, 3)
+    out.add(stalk, _uv(tint, _STALK)[:, None], plants, _STALK_FACES, both=False)
+
+    # Leaves, vectorised over all leaves of all plants; alternate ~180 deg with jitter.
+    n = int(cnt.sum())
+    pl = np.repeat(plants, cnt)
+    first = np.cumsum(cnt) - cnt
+    i = np.arange(n) - first[pl]
+    q = i / np.maximum(cnt[pl] - 1, 1)  # node position, 0 = lowest leaf
+    z0 = z_top[pl] * (0.03 + 0.9 * q**1.25)
+    phi = rng.uniform(0, 2 * np.pi, n_p)[pl] + np.pi * i + rng.normal(0, 0.25, n)
+    rel = (0.6 + 0.4 * np.exp(-(((q - 0.5) / 0.35) ** 2))) * (1 + 0.06 * rng.normal(size=n))
+    length = ll[pl] * rel
+    width = wid[pl] * (0.75 + 0.25 * rel) * (1 + 0.06 * rng.normal(size=n))
+    th0 = angle[pl] * (1.3 - 0.5 * q) + rng.normal(0, 0.08, n)
+    dr = np.clip(droop[pl] * (0.7 + 0.6 * rel) + rng.normal(0, 0.06, n), 0, 1)
+    dth = np.clip(dr * (3.0 - th0), 0, 2.7 - th0)
     bend = rng.normal(0, 0.08, n)
+    roll = (rng.normal(0, 0.5, n)[:, None] * _LEAF_S)[..., None]  # the blade twists towards its tip
 
     # Centreline in the leaf's vertical plane: the angle from vertical grows along the arc length.
     sf = (np.arange(_N_FINE) + 0.5) / _N_FINE
@@ -198,144 +281,142 @@ def _leaves(tr: PlantTraits, rng: np.random.Generator, stalk_top: float) -> tupl
     idx = _LEAF_S * _N_FINE
     i0 = np.minimum(idx.astype(int), _N_FINE - 1)
     fr = idx - i0
-    rs = rc[:, i0] * (1 - fr) + rc[:, i0 + 1] * fr  # (L, S)
-    zs = zc[:, i0] * (1 - fr) + zc[:, i0 + 1] * fr
+    rs = (rc[:, i0] * (1 - fr) + rc[:, i0 + 1] * fr)[..., None]  # (L, S, 1)
+    zs = (zc[:, i0] * (1 - fr) + zc[:, i0 + 1] * fr)[..., None]
     th = (th0[:, None] + dth[:, None] * _LEAF_S**1.2)[..., None]
 
-    d = np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], 1)[:, None]  # outward, (L, 1, 3)
-    b = np.stack([-np.sin(phi), np.cos(phi), np.zeros(n)], 1)[:, None]  # lateral
-    up = np.array([0.0, 0.0, 1.0])
-    nrm = -np.cos(th) * d + np.sin(th) * up  # leaf's upper-side normal, (L, S, 3)
-    roll = (rng.normal(0, 0.5, n)[:, None] * _LEAF_S)[..., None]  # the blade twists towards its tip
+    d = _xyz(np.cos(phi), np.sin(phi), 0.0)[:, None]  # outward, (L, 1, 3)
+    b = _xyz(-np.sin(phi), np.cos(phi), 0.0)[:, None]  # lateral
+    nrm = -np.cos(th) * d + np.sin(th) * up  # the blade's upper-side normal, (L, S, 3)
     side, nrm = np.cos(roll) * b + np.sin(roll) * nrm, np.cos(roll) * nrm - np.sin(roll) * b
-    r_node = tr.stalk_radius * (1 - 0.5 * z0 / max(stalk_top, 1e-6))
+    r_node = (r0[pl] * (1 - 0.5 * z0 / np.maximum(z_top[pl], 1e-6)))[:, None, None]
     centre = (
-        (r_node[:, None, None] + rs[..., None]) * d
-        + (z0[:, None, None] + zs[..., None]) * up
+        (r_node + rs) * d
+        + (z0[:, None, None] + zs) * up
         + (bend[:, None] * length[:, None] * _LEAF_S**2)[..., None] * b
     )
     half = (width[:, None] * _LEAF_W / 2)[..., None]
     lat, lift = half * np.cos(_LEAF_FOLD)[:, None], half * np.sin(_LEAF_FOLD)[:, None]
     left, right = centre + lat * side + lift * nrm, centre - lat * side + lift * nrm
     body = np.stack([left[:, :-1], centre[:, :-1], right[:, :-1]], 2).reshape(n, -1, 3)
-    verts = np.concatenate([body, centre[:, -1:]], 1).reshape(-1, 3)
-
+    leaves = np.concatenate([body, centre[:, -1:]], 1)
     # Lowest leaves of mature plants are yellower; the palette ramps from leaf base to tip along each leaf.
-    senesce = 0.35 * np.clip(1 - np.arange(n) / 3, 0, 1) if tr.tassel else np.zeros(n)
-    tint = tr.tint + senesce + rng.normal(0, 0.04, n)
+    senesce = np.where(tas[pl], 0.35 * np.clip(1 - i / 3, 0, 1), 0.0)
     row = _LEAF_BASE + (_LEAF_TIP - _LEAF_BASE) * _LEAF_S
-    row_v = np.concatenate([np.repeat(row[:-1], 3), row[-1:]])
-    uv = _uv(tint[:, None], row_v[None, :]).reshape(-1, 2)
-    return verts, uv, int(round(0.45 * (n - 1)))
+    uv = _uv(
+        (tint[pl] + senesce + rng.normal(0, 0.04, n))[:, None], np.append(np.repeat(row[:-1], 3), row[-1])
+    )
+    out.add(leaves, uv, pl, _LEAF_FACES, both=True)
+
+    tp = np.flatnonzero(tas)
+    if len(tp):
+        _tassels_and_ears(
+            out,
+            rng,
+            tp,
+            h[tp],
+            z_top[tp],
+            r0[tp],
+            tint[tp],
+            phi,
+            z0,
+            first[tp] + np.round(0.45 * (cnt[tp] - 1)).astype(np.int64),
+        )
+    return out.mesh(h)
 
 
-def _tassel(tr: PlantTraits, rng: np.random.Generator, z_top: float) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Front-faced parts of the tassel (central spike, arching branches) as (vertices, faces) lists."""
-    span = tr.height - z_top
-    ang = np.arange(4) * 2 * np.pi / 3
-    spike = np.concatenate([np.stack([0.006 * np.cos(ang[:3]), 0.006 * np.sin(ang[:3]), np.full(3, z_top)], 1),
-                            [[0.0, 0.0, tr.height]]])
-    verts, faces = [spike], [_SPIKE_FACES]
-    k = _TASSEL_BRANCHES
-    psi = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(k) / k + rng.normal(0, 0.3, k)
-    zb = z_top + span * rng.uniform(0.1, 0.45, k)
-    lb = span * 0.55 * rng.uniform(0.8, 1.1, k)
-    for i in range(k):
-        d = np.array([np.cos(psi[i]), np.sin(psi[i]), 0.0])
-        b = np.array([-d[1], d[0], 0.0]) * 0.004
-        a1, a2 = 0.55 + rng.normal(0, 0.1), 1.5 + rng.normal(0, 0.2)
-        p0 = np.array([0.0, 0.0, zb[i]])
-        p1 = p0 + 0.5 * lb[i] * (np.sin(a1) * d + np.cos(a1) * np.array([0, 0, 1.0]))
-        p2 = p1 + 0.5 * lb[i] * (np.sin(a2) * d + np.cos(a2) * np.array([0, 0, 1.0]))
-        verts.append(np.stack([p0 + b, p0 - b, p1 + 0.8 * b, p1 - 0.8 * b, p2]))
-        faces.append(_BRANCH_FACES)
-    return verts, faces
+def _tassels_and_ears(
+    out: _Builder,
+    rng: np.random.Generator,
+    tp: np.ndarray,
+    h: np.ndarray,
+    z_top: np.ndarray,
+    r0: np.ndarray,
+    tint: np.ndarray,
+    phi: np.ndarray,
+    z0: np.ndarray,
+    ear_leaf: np.ndarray,
+) -> None:
+    """Add a tassel (spike + arching branches) and an ear (at the ear leaf's node) to plants `tp`."""
+    nt, k = len(tp), _TASSEL_BRANCHES
+    up = np.array([0.0, 0.0, 1.0])
+    ang = np.arange(3) * 2 * np.pi / 3
+    ring = _xyz(0.006 * np.cos(ang), 0.006 * np.sin(ang), z_top[:, None])
+    spike = np.concatenate([ring, _xyz(0.0, 0.0, h[:, None])], 1)
+    out.add(spike, _uv(tint, _TASSEL)[:, None], tp, _SPIKE_FACES, both=False)
 
+    span = (h - z_top)[:, None]
+    psi = rng.uniform(0, 2 * np.pi, (nt, 1)) + 2 * np.pi * np.arange(k) / k + rng.normal(0, 0.3, (nt, k))
+    lb = (span * 0.275 * rng.uniform(0.8, 1.1, (nt, k)))[..., None]
+    a1 = (0.55 + rng.normal(0, 0.1, (nt, k)))[..., None]
+    a2 = (1.5 + rng.normal(0, 0.2, (nt, k)))[..., None]
+    d = _xyz(np.cos(psi), np.sin(psi), 0.0)
+    b = _xyz(-np.sin(psi), np.cos(psi), 0.0) * 0.004
+    p0 = _xyz(0.0, 0.0, z_top[:, None] + span * rng.uniform(0.1, 0.45, (nt, k)))
+    p1 = p0 + lb * (np.sin(a1) * d + np.cos(a1) * up)
+    p2 = p1 + lb * (np.sin(a2) * d + np.cos(a2) * up)
+    branches = np.stack([p0 + b, p0 - b, p1 + 0.8 * b, p1 - 0.8 * b, p2], 2).reshape(nt * k, 5, 3)
+    out.add(branches, _uv(np.repeat(tint, k), _TASSEL)[:, None], np.repeat(tp, k), _BRANCH_FACES, both=True)
 
-def _ear(tr: PlantTraits, rng: np.random.Generator, z: float, phi: float) -> np.ndarray:
-    """Ear (closed spindle) vertices: base, a ring of 4, tip; leaning out from the stalk at azimuth `phi`."""
-    lean = 0.35 + rng.normal(0, 0.08)
-    d = np.array([np.cos(phi), np.sin(phi), 0.0])
-    axis = np.sin(lean) * d + np.cos(lean) * np.array([0, 0, 1.0])
-    s1 = np.cross(axis, np.array([-d[1], d[0], 0.0]))
+    # Ear: a closed spindle (base, ring of 4, tip) leaning out of the ear leaf's axil; husk -> silk colour.
+    pe = phi[ear_leaf]
+    lean = (0.35 + rng.normal(0, 0.08, nt))[:, None]
+    d = _xyz(np.cos(pe), np.sin(pe), 0.0)
+    axis = np.sin(lean) * d + np.cos(lean) * up
+    s1 = np.cross(axis, _xyz(-np.sin(pe), np.cos(pe), 0.0))
     s2 = np.cross(axis, s1)
-    length = 0.2 * (1 + 0.1 * rng.normal())
-    base = tr.stalk_radius * d + np.array([0, 0, z])
+    length = (0.2 * (1 + 0.1 * rng.normal(size=nt)))[:, None, None]
+    base = (r0[:, None] * d + (z0[ear_leaf] + 0.02)[:, None] * up)[:, None]
     ang = np.arange(4) * np.pi / 2
-    ring = base + 0.45 * length * axis + 0.025 * (np.cos(ang)[:, None] * s1 + np.sin(ang)[:, None] * s2)
-    return np.concatenate([base[None], ring, (base + length * axis)[None]])
+    ring = (
+        base
+        + 0.45 * length * axis[:, None]
+        + 0.025 * (np.cos(ang)[:, None] * s1[:, None] + np.sin(ang)[:, None] * s2[:, None])
+    )
+    ear = np.concatenate([base, ring, base + length * axis[:, None]], 1)
+    out.add(ear, _uv(tint[:, None], np.array([_HUSK] * 5 + [_SILK])), tp, _EAR_FACES, both=False)
+
+
+def _place(vertices: np.ndarray, pid: np.ndarray, positions: np.ndarray, yaws: np.ndarray) -> np.ndarray:
+    """Rotate vertices about z by `yaws[pid]` and translate them by `positions[pid]` ((k, 3) or (k, 2))."""
+    pos = np.asarray(positions, np.float64)
+    if pos.shape[1] == 2:
+        pos = np.column_stack([pos, np.zeros(len(pos))])
+    yaw = np.asarray(yaws, np.float64)[pid]
+    c, s = np.cos(yaw), np.sin(yaw)
+    v = vertices.astype(np.float64)
+    out = np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]]) + pos[pid]
+    return out.astype(np.float32)
 
 
 def plant_mesh(traits: PlantTraits, rng: np.random.Generator) -> MeshData:
     """Low-poly mesh of one plant, base at the origin, max z = `traits.height`; randomness only from `rng`.
 
-    Leaves alternate ~180 deg (with jitter) up the stalk; about 20 triangles per leaf (both windings),
-    16 for the stalk, and on tasselled plants 33 for the tassel and 8 for the ear.
+    Leaves alternate ~180 deg (with jitter) up the stalk; 20 triangles per leaf (both windings), 16 for the
+    stalk, and on tasselled plants 33 for the tassel and 8 for the ear.
     """
-    tr = traits
-    h = tr.height
-    z_top = 0.84 * h if tr.tassel else h * (0.35 + 0.35 * float(np.clip((h - _V6_HEIGHT) / 1.1, 0, 1)))
+    return _plants([traits], rng)[0]
 
-    ang = np.arange(_STALK_SIDES) * 2 * np.pi / _STALK_SIDES + rng.uniform(0, np.pi)
-    rings = np.array([[0.0, 1.0], [0.5, 0.8], [1.0, 0.5]])  # (height fraction, radius fraction)
-    stalk = np.concatenate([
-        np.stack([tr.stalk_radius * f * np.cos(ang), tr.stalk_radius * f * np.sin(ang), np.full_like(ang, z * z_top)], 1)
-        for z, f in rings
-    ])
-    verts: list[np.ndarray] = [stalk]
-    faces: list[np.ndarray] = [_STALK_FACES]
-    uvs: list[np.ndarray] = [np.broadcast_to(_uv(tr.tint, _STALK), (len(stalk), 2))]
 
-    leaf_v, leaf_uv, ear_leaf = _leaves(tr, rng, z_top)
-    n = tr.leaf_count
-    front = (_LEAF_FACES[None] + _LEAF_NV * np.arange(n)[:, None, None]).reshape(-1, 3)
-    verts += [leaf_v, leaf_v]
-    faces += [front, front[:, ::-1]]
-    uvs += [leaf_uv, leaf_uv]
+def row_mesh(
+    traits: Sequence[PlantTraits], positions: np.ndarray, yaws: np.ndarray, rng: np.random.Generator
+) -> MeshData:
+    """Plants as one mesh, plant i rotated by `yaws[i]` about z and moved to `positions[i]`; vectorised.
 
-    if tr.tassel:
-        tv, tf = _tassel(tr, rng, z_top)
-        for k, (v, f) in enumerate(zip(tv, tf, strict=True)):
-            verts.append(v)
-            faces.append(f)
-            uvs.append(np.broadcast_to(_uv(tr.tint, _TASSEL), (len(v), 2)))
-            if k:  # branches are flat ribbons: add the back side
-                verts.append(v)
-                faces.append(f[:, ::-1])
-                uvs.append(uvs[-1])
-        q = ear_leaf / max(n - 1, 1)
-        mid = leaf_v[ear_leaf * _LEAF_NV + 4]  # the ear leaf's midrib at its 2nd station
-        phi = float(np.arctan2(mid[1], mid[0]))
-        ear = _ear(tr, rng, z_top * (0.03 + 0.9 * q**1.25) + 0.02, phi)
-        verts.append(ear)
-        faces.append(_EAR_FACES)
-        uvs.append(_uv(tr.tint, np.array([_HUSK] * 5 + [_SILK])))
-
-    offsets = np.cumsum([0] + [len(v) for v in verts[:-1]])
-    vertices = np.concatenate(verts)
-    vertices[:, 2] *= h / vertices[:, 2].max()
-    return MeshData(
-        vertices=vertices.astype(np.float32),
-        faces=np.concatenate([f + o for f, o in zip(faces, offsets, strict=True)]).astype(np.int32),
-        texcoords=np.concatenate(uvs).astype(np.float32),
-    )
+    The same shapes as `merge_meshes` over `plant_mesh` calls (not the same random draws), ~20x faster.
+    """
+    mesh, pid = _plants(traits, rng)
+    return MeshData(_place(mesh.vertices, pid, positions, yaws), mesh.faces, mesh.texcoords)
 
 
 def merge_meshes(meshes: Sequence[MeshData], positions: np.ndarray, yaws: np.ndarray) -> MeshData:
-    """Rotate each mesh about z by `yaws[i]` (rad), translate it to `positions[i]` ((k, 3) or (k, 2)), concatenate."""
-    pos = np.asarray(positions, np.float64)
-    if pos.shape[1] == 2:
-        pos = np.column_stack([pos, np.zeros(len(pos))])
+    """Rotate mesh i about z by `yaws[i]` (rad), move it to `positions[i]` ((k, 3) or (k, 2)), concatenate."""
     counts = np.array([len(m.vertices) for m in meshes], dtype=np.int64)
-    v = np.concatenate([m.vertices for m in meshes]).astype(np.float64)
-    yaw = np.repeat(np.asarray(yaws, np.float64), counts)
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.column_stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]]) + np.repeat(pos, counts, 0)
-    offsets = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    faces = np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)])
+    pid = np.repeat(np.arange(len(meshes)), counts)
+    offsets = np.cumsum(counts) - counts
     return MeshData(
-        vertices=out.astype(np.float32),
-        faces=faces.astype(np.int32),
+        vertices=_place(np.concatenate([m.vertices for m in meshes]), pid, positions, yaws),
+        faces=np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)]).astype(np.int32),
         texcoords=np.concatenate([m.texcoords for m in meshes]).astype(np.float32),
     )
 
@@ -345,7 +426,10 @@ def add_corn_assets(spec: mujoco.MjSpec, name: str = "corn") -> str:
     if spec.material(name) is None:
         pal = palette_texture()
         tex = spec.add_texture(
-            name=f"{name}_palette", type=mujoco.mjtTexture.mjTEXTURE_2D, width=pal.shape[1], height=pal.shape[0],
+            name=f"{name}_palette",
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            width=pal.shape[1],
+            height=pal.shape[0],
             nchannel=3,
         )
         tex.data = pal.tobytes()  # the constructor's `data=` wants a list of ints; the attribute takes bytes
@@ -356,13 +440,30 @@ def add_corn_assets(spec: mujoco.MjSpec, name: str = "corn") -> str:
 
 def add_mesh_geom(spec: mujoco.MjSpec, name: str, mesh: MeshData, material: str) -> None:
     """Add `mesh` as a visual-only (no collision, group 1) world-body mesh geom named `name`."""
-    m = spec.add_mesh(name=name)
-    m.uservert = mesh.vertices.ravel()
-    m.userface = mesh.faces.ravel()
-    m.usertexcoord = mesh.texcoords.ravel()
+    # A binary .msh asset (int32 counts, float32 vertices / texcoords, int32 faces) loads ~20x faster than
+    # filling uservert/userface/usertexcoord from Python; the compiler's mesh cache keys on its content.
+    header = np.array([len(mesh.vertices), 0, len(mesh.texcoords), len(mesh.faces)], np.int32)
+    blob = b"".join(
+        a.tobytes()
+        for a in (
+            header,
+            mesh.vertices.astype(np.float32),
+            mesh.texcoords.astype(np.float32),
+            mesh.faces.astype(np.int32),
+        )
+    )
+    spec.assets = {**spec.assets, f"{name}.msh": blob}
+    m = spec.add_mesh(name=name, file=f"{name}.msh")
     m.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # flat leaves: the default volume inertia fails
-    m.smoothnormal = True  # round stalk; leaf sides have separate vertices, so front/back normals don't cancel
+    m.smoothnormal = (
+        True  # round stalk; leaf sides have separate vertices, so front/back normals don't cancel
+    )
     spec.worldbody.add_geom(
-        name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, material=material,
-        contype=0, conaffinity=0, group=1,
+        name=name,
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname=name,
+        material=material,
+        contype=0,
+        conaffinity=0,
+        group=1,
     )

@@ -155,7 +155,9 @@ class CornRowTurnEnv(gym.Env):
         rng = self.np_random
         directions = _choices("direction", options.get("direction", self._directions), ("left", "right"))
         skips = _choices("rows_to_skip", options.get("rows_to_skip", self._skips), (0, 1, 2, 3))
-        inits = _choices("initial_condition", options.get("initial_condition", self._inits), INITIAL_CONDITIONS)
+        inits = _choices(
+            "initial_condition", options.get("initial_condition", self._inits), INITIAL_CONDITIONS
+        )
         direction = directions[int(rng.integers(len(directions)))]
         skip = int(skips[int(rng.integers(len(skips)))])
         init = inits[int(rng.integers(len(inits)))]
@@ -165,7 +167,9 @@ class CornRowTurnEnv(gym.Env):
         if start_lane is None:
             lanes = valid_start_lanes(field.num_lanes, direction, skip)
             if not lanes:
-                raise ValueError(f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes")
+                raise ValueError(
+                    f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes"
+                )
             start_lane = lanes[int(rng.integers(len(lanes)))]
         task = Task(int(start_lane), direction, skip)
         self.rules = RowTurnRules(field, task, self.control_dt)  # validates the task against the field
@@ -269,7 +273,10 @@ class CornRowTurnEnv(gym.Env):
         img = self._camera_rig().render_birdseye(self.world.model, self.data, centre, distance, size)
 
         def px(x: float, y: float) -> tuple[int, int]:  # world (x, y) -> image (col, row); +x is up
-            return (int(size / 2 - (y - centre[1]) / half * size / 2), int(size / 2 - (x - centre[0]) / half * size / 2))
+            return (
+                int(size / 2 - (y - centre[1]) / half * size / 2),
+                int(size / 2 - (x - centre[0]) / half * size / 2),
+            )
 
         lane = self.task.target_lane
         y0, y1 = f.row_y[lane] + 0.12, f.row_y[lane + 1] - 0.12
@@ -287,7 +294,9 @@ class CornRowTurnEnv(gym.Env):
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as e:
-            raise ValueError(f"action must be a numeric array of shape (2,) [v, omega], got {action!r}") from e
+            raise ValueError(
+                f"action must be a numeric array of shape (2,) [v, omega], got {action!r}"
+            ) from e
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) [v, omega], got shape {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -314,7 +323,9 @@ class CornRowTurnEnv(gym.Env):
             shape = (NOISE_BANK, len(CAMERAS), *self.image_size, 3)
             self._noise = (rng.standard_normal(shape, np.float32) * rng.uniform(1.0, 5.0)).astype(np.int16)
 
-    def _initial_pose(self, field: Field, task: Task, init: str, rng: np.random.Generator) -> tuple[float, ...]:
+    def _initial_pose(
+        self, field: Field, task: Task, init: str, rng: np.random.Generator
+    ) -> tuple[float, ...]:
         end = field.lane_end_x(task.start_lane)
         s = self.init_noise_scale
         if init == "in_row":  # the paper's: 3.5-4 m before the row end, +-0.13 m, +-5 deg

@@ -68,7 +68,7 @@ class FieldConfig:
             lo, hi = getattr(self, name)
             checks[f"{name} must be an increasing (low, high) pair"] = lo <= hi
         checks["plant_spacing must be > 0.05 m"] = self.plant_spacing[0] > 0.05
-        checks["emergence must lie in (0, 1]"] = 0 < self.emergence[0] and self.emergence[1] <= 1
+        checks["emergence must lie in (0, 1]"] = self.emergence[0] > 0 and self.emergence[1] <= 1
         checks["headland_depth must be > 0"] = self.headland_depth[0] > 0
         failed = [msg for msg, ok in checks.items() if not ok]
         if failed:

@@ -133,11 +133,15 @@ def build_world(
     for r in np.unique(plants.row):
         idx = np.flatnonzero(plants.row == r)
         meshes = [
-            corn.plant_mesh(corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])), rng)
+            corn.plant_mesh(
+                corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])), rng
+            )
             for i in idx
         ]
         positions = np.column_stack([plants.xy[idx], ground_z[idx]])
-        corn.add_mesh_geom(spec, f"corn_row{r}", corn.merge_meshes(meshes, positions, plants.yaw[idx]), material)
+        corn.add_mesh_geom(
+            spec, f"corn_row{r}", corn.merge_meshes(meshes, positions, plants.yaw[idx]), material
+        )
 
     for i, ((x, y), h) in enumerate(zip(plants.xy, plants.height, strict=True)):
         top = min(STALK_COLLIDER_HEIGHT, 0.8 * float(h))

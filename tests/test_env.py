@@ -88,7 +88,9 @@ def test_different_seeds_different_fields(env):
 
 @pytest.mark.parametrize("cross_row_prob, expected", [(1.0, "stuck"), (0.0, "out_of_field")])
 def test_straight_driving_never_succeeds_and_ends(cross_row_prob, expected):
-    e = CornRowTurnEnv(cross_row_prob=cross_row_prob, initial_condition="row_end", init_noise_scale=0.0, **SMALL)
+    e = CornRowTurnEnv(
+        cross_row_prob=cross_row_prob, initial_condition="row_end", init_noise_scale=0.0, **SMALL
+    )
     e.reset(seed=5)
     for _ in range(200):
         _, _, terminated, _, info = e.step(np.array([0.6, 0.0], np.float32))

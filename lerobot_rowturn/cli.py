@@ -1,0 +1,63 @@
+"""The ``rowturn`` console script: one subcommand per pipeline stage.
+
+Each stage module defines ``add_arguments(parser)`` and ``run(args) -> dict``; a long-running stage's
+dict is its headline figures, printed as one line of JSON at the end so scripts can check a run.
+Stage modules keep heavy imports (torch, lerobot) inside ``run`` so that ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import sys
+
+STAGES = {
+    "collect": "lerobot_rowturn.collect",
+    "teleop": "lerobot_rowturn.teleop",
+    "convert": "lerobot_rowturn.convert",
+    "push": "lerobot_rowturn.hub",
+    "eval": "lerobot_rowturn.evaluate",
+    "quickstart": "lerobot_rowturn.quickstart",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="rowturn", description="Corn-field row turning: collect, convert, train-ready data, evaluate."
+    )
+    sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
+    for name, module_name in STAGES.items():
+        if importlib.util.find_spec(module_name) is None:
+            continue
+        module = importlib.import_module(module_name)
+        doc = (module.__doc__ or "").strip().splitlines()
+        p = sub.add_parser(
+            name,
+            help=doc[0] if doc else None,
+            description=(module.__doc__ or "").strip(),
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        module.add_arguments(p)
+        p.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        summary = args._run(args)
+    except KeyboardInterrupt:
+        print("interrupted; finished work is kept", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, FileExistsError) as e:
+        print(f"rowturn {args.stage}: error: {e}", file=sys.stderr)
+        return 2
+    if summary is not None:
+        print(json.dumps(summary, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,212 @@
+"""The raw episode format that every demonstration source writes (MPC, human teleop, synthetic teleop).
+
+Format version 1, one folder per episode (no pickle anywhere)::
+
+    <episode_id>/
+      meta.json          version, source, seed, field preset and parameters, field summary, task,
+                         initial condition and pose, fps, cameras, image shape, num_frames, outcome
+      steps.npz          per-frame arrays, all of length num_frames (see `STEP_FIELDS`)
+      front.mp4 left.mp4 right.mp4   the camera streams, H.264 (CRF 17, yuv444p), one frame per step
+
+Frame ``t`` holds the observation seen before step ``t`` (images, ``state``) and the ``action`` the
+source chose for it, the convention LeRobotDataset uses. Episodes are written into a hidden temporary
+folder and renamed into place, so an interrupted run leaves only whole episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import av
+import numpy as np
+
+FORMAT_VERSION = 1
+CAMERAS = ("front", "left", "right")
+STEP_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "timestamp": ("float64", ()),  # s since reset
+    "action": ("float32", (2,)),  # the source's intended command [v, omega]
+    "command": ("float32", (2,)),  # what was executed (differs under perturbation)
+    "state": ("float32", (2,)),  # measured [v, omega] (odometry, the observation's agent_pos)
+    "velocity": ("float32", (2,)),  # true body [v, omega]
+    "pose": ("float32", (3,)),  # privileged [x, y, yaw]
+    "phase": ("int8", ()),  # lerobot_rowturn.task.Phase
+    "lane": ("int8", ()),  # lane holding the robot, -1 in the headland
+    "contacts": ("int32", ()),  # stalk contacts so far
+    "in_contact": ("bool", ()),
+    "perturbed": ("bool", ()),  # the executed command was perturbed (DART-style)
+    "segment": ("int8", ()),  # see SEGMENTS
+}
+SEGMENTS = {"normal": 0, "perturbation": 1, "crash": 2, "recovery": 3}
+SOURCES = ("mpc", "teleop", "teleop_synthetic")
+
+
+class EpisodeError(ValueError):
+    """A raw episode is missing, truncated or inconsistent; names the episode and the field."""
+
+    def __init__(self, path: Path, field: str, problem: str) -> None:
+        super().__init__(f"episode {path}: {field}: {problem}")
+        self.path, self.field, self.problem = path, field, problem
+
+
+@dataclass
+class Episode:
+    """A raw episode read back from disk."""
+
+    path: Path
+    meta: dict[str, Any]
+    steps: dict[str, np.ndarray]
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.meta["num_frames"])
+
+    def frames(self, camera: str) -> np.ndarray:
+        """All frames of one camera, (num_frames, H, W, 3) uint8."""
+        if camera not in CAMERAS:
+            raise EpisodeError(self.path, camera, f"unknown camera; cameras are {list(CAMERAS)}")
+        return _decode(self.path / f"{camera}.mp4", self.path, camera, self.meta)
+
+
+class EpisodeWriter:
+    """Streams one episode to a temporary folder; `save` moves it into place, `discard` deletes it."""
+
+    def __init__(
+        self, out_dir: Path, episode_id: str, meta: dict[str, Any], fps: int, image_shape: tuple[int, int]
+    ):
+        self.out_dir, self.episode_id = Path(out_dir), episode_id
+        self.final = self.out_dir / episode_id
+        if self.final.exists():
+            raise FileExistsError(f"episode {self.final} already exists")
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.tmp = self.out_dir / f".tmp-{episode_id}-{uuid.uuid4().hex[:8]}"
+        self.tmp.mkdir()
+        self.meta = {**meta, "version": FORMAT_VERSION, "episode_id": episode_id, "fps": fps}
+        self.meta.update(cameras=list(CAMERAS), image_shape=[*image_shape, 3])
+        self._steps: dict[str, list] = {k: [] for k in STEP_FIELDS}
+        self._containers, self._streams = {}, {}
+        h, w = image_shape
+        for cam in CAMERAS:
+            container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
+            stream = container.add_stream("libx264", rate=fps)
+            stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
+            stream.options = {"crf": "17", "preset": "veryfast", "g": "30"}
+            self._containers[cam], self._streams[cam] = container, stream
+
+    def add(self, images: dict[str, np.ndarray], **step: Any) -> None:
+        """Append one frame: the three camera images and every field of `STEP_FIELDS`."""
+        missing = set(STEP_FIELDS) - set(step)
+        if missing:
+            raise ValueError(f"step is missing fields {sorted(missing)}")
+        for cam in CAMERAS:
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(images[cam]), format="rgb24")
+            for packet in self._streams[cam].encode(frame):
+                self._containers[cam].mux(packet)
+        for k in STEP_FIELDS:
+            self._steps[k].append(step[k])
+
+    def __len__(self) -> int:
+        return len(self._steps["timestamp"])
+
+    def _close_videos(self) -> None:
+        for cam, container in self._containers.items():
+            for packet in self._streams[cam].encode(None):
+                container.mux(packet)
+            container.close()
+        self._containers.clear()
+
+    def save(self, outcome: dict[str, Any]) -> Path:
+        """Finish the episode with its outcome and move it into place atomically."""
+        if not len(self):
+            self.discard()
+            raise ValueError(f"episode {self.episode_id} has no frames")
+        try:
+            self._close_videos()
+            arrays = {k: np.asarray(v, dtype=STEP_FIELDS[k][0]) for k, v in self._steps.items()}
+            np.savez_compressed(self.tmp / "steps.npz", **arrays)
+            meta = {**self.meta, "num_frames": len(self), "outcome": outcome}
+            (self.tmp / "meta.json").write_text(json.dumps(meta, indent=2, default=_jsonable))
+            os.replace(self.tmp, self.final)
+        except BaseException:
+            self.discard()
+            raise
+        return self.final
+
+    def discard(self) -> None:
+        """Drop the episode; nothing is left on disk."""
+        self._close_videos()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot store {type(value).__name__} in meta.json")
+
+
+def _decode(video: Path, episode: Path, camera: str, meta: dict[str, Any]) -> np.ndarray:
+    if not video.is_file():
+        raise EpisodeError(episode, camera, f"camera stream {video.name} is missing")
+    try:
+        with av.open(str(video)) as container:
+            frames = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    except av.error.FFmpegError as e:
+        raise EpisodeError(episode, camera, f"camera stream {video.name} is corrupt ({e})") from e
+    expected = (meta["num_frames"], *meta["image_shape"])
+    if not frames or (len(frames), *frames[0].shape) != tuple(expected):
+        got = (len(frames), *(frames[0].shape if frames else ()))
+        raise EpisodeError(episode, camera, f"expected frames of shape {tuple(expected)}, found {got}")
+    return np.stack(frames)
+
+
+def read_episode(path: Path) -> Episode:
+    """Read and check one episode's metadata and steps (camera streams are decoded on demand)."""
+    path = Path(path)
+    if not path.is_dir():
+        raise EpisodeError(path, "folder", "does not exist")
+    try:
+        meta = json.loads((path / "meta.json").read_text())
+    except FileNotFoundError as e:
+        raise EpisodeError(path, "meta.json", "is missing") from e
+    except json.JSONDecodeError as e:
+        raise EpisodeError(path, "meta.json", f"is not valid JSON ({e})") from e
+    for key in ("version", "source", "num_frames", "fps", "image_shape", "task", "outcome"):
+        if key not in meta:
+            raise EpisodeError(path, "meta.json", f"has no {key!r}")
+    if meta["version"] != FORMAT_VERSION:
+        raise EpisodeError(path, "meta.json", f"format version {meta['version']} is not {FORMAT_VERSION}")
+    try:
+        with np.load(path / "steps.npz", allow_pickle=False) as npz:
+            steps = {k: npz[k] for k in npz.files}
+    except FileNotFoundError as e:
+        raise EpisodeError(path, "steps.npz", "is missing") from e
+    except (OSError, ValueError) as e:
+        raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
+    n = meta["num_frames"]
+    for key, (dtype, shape) in STEP_FIELDS.items():
+        if key not in steps:
+            raise EpisodeError(path, key, "is missing from steps.npz")
+        a = steps[key]
+        if a.shape != (n, *shape):
+            raise EpisodeError(path, key, f"has shape {a.shape}, expected {(n, *shape)} (num_frames = {n})")
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            raise EpisodeError(path, key, "contains NaN or inf")
+    for cam in CAMERAS:
+        if not (path / f"{cam}.mp4").is_file():
+            raise EpisodeError(path, cam, f"camera stream {cam}.mp4 is missing")
+    return Episode(path=path, meta=meta, steps=steps)
+
+
+def list_episodes(root: Path) -> list[Path]:
+    """Finished episode folders under ``root`` (temporary folders of interrupted writes are skipped)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"no episode folder at {root}")
+    return sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith("."))
