@@ -21,5 +21,5 @@ if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="lerobot_rowturn.env:CornRowTurnEnv", max_episode_steps=MAX_EPISODE_STEPS)
 
 # The LeRobot env config is registered only where LeRobot is installed, so the env works on its own.
-if importlib.util.find_spec("lerobot") is not None and importlib.util.find_spec("lerobot_rowturn.lerobot_config"):
+if importlib.util.find_spec("lerobot") is not None:
     from lerobot_rowturn import lerobot_config  # noqa: F401

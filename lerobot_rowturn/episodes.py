@@ -190,7 +190,7 @@ def read_episode(path: Path) -> Episode:
     except (OSError, ValueError) as e:
         raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
     n = meta["num_frames"]
-    for key, (dtype, shape) in STEP_FIELDS.items():
+    for key, (_, shape) in STEP_FIELDS.items():
         if key not in steps:
             raise EpisodeError(path, key, "is missing from steps.npz")
         a = steps[key]

@@ -68,9 +68,8 @@ class Task:
     def validate(self, num_lanes: int) -> None:
         for name, lane in (("start_lane", self.start_lane), ("target lane", self.target_lane)):
             if not 0 <= lane < num_lanes:
-                raise ValueError(
-                    f"{self.describe()} from lane {self.start_lane}: {name} {lane} is outside 0..{num_lanes - 1}"
-                )
+                where = f"{self.describe()} from lane {self.start_lane}"
+                raise ValueError(f"{where}: {name} {lane} is outside 0..{num_lanes - 1}")
 
     def to_dict(self) -> dict[str, object]:
         return {
