@@ -85,7 +85,7 @@ TASSEL_MIN_HEIGHT = 1.6
 _V6_HEIGHT, _MATURE_HEIGHT = 0.5, 2.2
 
 # Palette rows (v): one plant part each; columns (u): tint 0..1. Leaf vertices ramp from base to tip rows.
-_STALK, _LEAF_BASE, _LEAF_MID, _LEAF_TIP, _TASSEL, _HUSK, _SILK = range(7)
+_STALK, _LEAF_BASE, _, _LEAF_TIP, _TASSEL, _HUSK, _SILK = range(7)  # row 2: leaf middle
 _PALETTE_KEYS = np.array(  # per part: RGB at tint 0, 0.5, 1
     [
         [[78, 128, 48], [128, 146, 64], [176, 160, 104]],  # stalk
@@ -101,24 +101,18 @@ _PALETTE_KEYS = np.array(  # per part: RGB at tint 0, 0.5, 1
 _PALETTE_W, _ROW_PX = 32, 4
 _N_ROWS = len(_PALETTE_KEYS)
 
-# Leaf: arc-length stations base..tip and relative width / fold (rad) at each; the tip station is a point.
+# Leaf: arc-length stations base..tip, relative width and midrib fold (rad). Stations 0-1 have left/midrib/
+# right vertices (folded blade), station 2 left/right (the fold fades out), the tip is a point: 8 tris a side.
 _LEAF_S = np.array([0.0, 0.35, 0.7, 1.0])
 _LEAF_W = np.array([0.6, 1.0, 0.85, 0.0])
-_LEAF_FOLD = np.array([0.5, 0.35, 0.2, 0.0])
-_N_SEG = len(_LEAF_S) - 1
+_LEAF_FOLD = np.array([0.5, 0.35, 0.0, 0.0])
+_LEAF_FACES = np.array(
+    [[0, 1, 3], [1, 4, 3], [1, 2, 4], [2, 5, 4], [3, 4, 6], [4, 7, 6], [4, 5, 7], [6, 7, 8]]
+)
+_LEAF_STATION = np.array([0, 0, 0, 1, 1, 1, 2, 2, 3])  # station of each leaf vertex
 _N_FINE = 24  # integration steps along a leaf's centreline
 _STALK_SIDES = 4
-_TASSEL_BRANCHES = 5
-
-
-def _strip_faces() -> np.ndarray:
-    """Front faces of one leaf: per station left/midrib/right vertices, then one tip vertex."""
-    faces = []
-    for s in range(_N_SEG - 1):
-        lf, md, rt = 3 * s, 3 * s + 1, 3 * s + 2
-        faces += [[lf, md, lf + 3], [md, md + 3, lf + 3], [md, rt, md + 3], [rt, rt + 3, md + 3]]
-    lf, md, rt, tip = 3 * _N_SEG - 3, 3 * _N_SEG - 2, 3 * _N_SEG - 1, 3 * _N_SEG
-    return np.array([*faces, [lf, md, tip], [md, rt, tip]], dtype=np.int64)
+_TASSEL_BRANCHES = 4
 
 
 def _tube_faces(sides: int, rings: int) -> np.ndarray:
@@ -129,8 +123,6 @@ def _tube_faces(sides: int, rings: int) -> np.ndarray:
     return np.concatenate([np.stack([a, b, b + sides], 1), np.stack([a, b + sides, a + sides], 1)])
 
 
-_LEAF_FACES = _strip_faces()
-_LEAF_NV = 3 * _N_SEG + 1
 _STALK_FACES = _tube_faces(_STALK_SIDES, 3)
 _BRANCH_FACES = np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4]])
 _EAR_FACES = np.array(
@@ -225,7 +217,7 @@ class _Builder:
             faces.append((f[None] + (base + k * np.arange(n))[:, None, None]).reshape(-1, 3))
             base += n * k
         vertices, pid = np.concatenate(verts), np.concatenate(pids)
-        vertices[:, 2] *= (heights / self.zmax)[pid]
+        vertices[:, 2] = np.maximum(vertices[:, 2] * (heights / self.zmax)[pid], 0.0)  # tips rest on the soil
         mesh = MeshData(
             vertices=vertices.astype(np.float32),
             faces=np.concatenate(faces).astype(np.int32),
@@ -298,14 +290,12 @@ def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> tuple[Me
     half = (width[:, None] * _LEAF_W / 2)[..., None]
     lat, lift = half * np.cos(_LEAF_FOLD)[:, None], half * np.sin(_LEAF_FOLD)[:, None]
     left, right = centre + lat * side + lift * nrm, centre - lat * side + lift * nrm
-    body = np.stack([left[:, :-1], centre[:, :-1], right[:, :-1]], 2).reshape(n, -1, 3)
-    leaves = np.concatenate([body, centre[:, -1:]], 1)
+    folded = np.stack([left[:, :2], centre[:, :2], right[:, :2]], 2).reshape(n, 6, 3)
+    leaves = np.concatenate([folded, left[:, 2:3], right[:, 2:3], centre[:, 3:]], 1)
     # Lowest leaves of mature plants are yellower; the palette ramps from leaf base to tip along each leaf.
     senesce = np.where(tas[pl], 0.35 * np.clip(1 - i / 3, 0, 1), 0.0)
     row = _LEAF_BASE + (_LEAF_TIP - _LEAF_BASE) * _LEAF_S
-    uv = _uv(
-        (tint[pl] + senesce + rng.normal(0, 0.04, n))[:, None], np.append(np.repeat(row[:-1], 3), row[-1])
-    )
+    uv = _uv((tint[pl] + senesce + rng.normal(0, 0.04, n))[:, None], row[_LEAF_STATION])
     out.add(leaves, uv, pl, _LEAF_FACES, both=True)
 
     tp = np.flatnonzero(tas)
@@ -392,8 +382,8 @@ def _place(vertices: np.ndarray, pid: np.ndarray, positions: np.ndarray, yaws: n
 def plant_mesh(traits: PlantTraits, rng: np.random.Generator) -> MeshData:
     """Low-poly mesh of one plant, base at the origin, max z = `traits.height`; randomness only from `rng`.
 
-    Leaves alternate ~180 deg (with jitter) up the stalk; 20 triangles per leaf (both windings), 16 for the
-    stalk, and on tasselled plants 33 for the tassel and 8 for the ear.
+    Leaves alternate ~180 deg (with jitter) up the stalk; 16 triangles per leaf (both windings), 16 for the
+    stalk, and on tasselled plants 27 for the tassel and 8 for the ear.
     """
     return _plants([traits], rng)[0]
 

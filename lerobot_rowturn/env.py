@@ -27,7 +27,7 @@ INITIAL_CONDITIONS = ("in_row", "row_end")
 SETTLE_S = 0.2
 CONTACT_GAP_S = 0.5
 """A stalk touched again after this long without contact counts as a new contact."""
-NOISE_BANK = 8
+NOISE_BANK = 4
 
 
 def _choices(name: str, value: Any, allowed: Sequence[Any]) -> tuple[Any, ...]:

@@ -79,10 +79,11 @@ def push_dataset(
 
     Runs ``LeRobotDataset.push_to_hub``: creates the repo if needed (``private`` only applies on creation),
     uploads the dataset (to ``branch`` if given, created from the default branch), then the dataset card,
-    and moves the ``v3.0`` version tag last, so the tag only ever points at a complete upload and a failed
-    push can simply be retried. A ``README.md`` at ``root`` is pushed as the card (with ``LeRobot`` and
-    ``tags`` added to its tags) instead of LeRobot's generated one. The endpoint and credentials are
-    huggingface_hub's own (``HF_ENDPOINT``; ``HF_TOKEN`` or the stored login).
+    and moves the ``v3.0`` version tag last (to ``branch`` if given: ``LeRobotDataset(repo_id)`` follows
+    it), so the tag only ever points at a complete upload and a failed push can simply be retried.
+    A ``README.md`` at ``root`` is pushed as the card (with ``LeRobot`` and ``tags`` added to its tags)
+    instead of LeRobot's generated one. The endpoint and credentials are huggingface_hub's own
+    (``HF_ENDPOINT``; ``HF_TOKEN`` or the stored login).
 
     Raises:
         FileNotFoundError: if ``root`` holds no LeRobot dataset.
@@ -100,5 +101,7 @@ def push_dataset(
             dataset.push_to_hub(branch=branch, tags=tags, private=private)
     except (httpx.HTTPError, OSError, ValueError) as err:
         # Chaining is dropped on purpose: the original exception's text is not redacted.
-        raise HubPushError(_redact(f"Pushing {repo_id} to {HfApi().endpoint} failed: {_describe(err)}")) from None
+        raise HubPushError(
+            _redact(f"Pushing {repo_id} to {HfApi().endpoint} failed: {_describe(err)}")
+        ) from None
     return f"{HfApi().endpoint}/datasets/{repo_id}"

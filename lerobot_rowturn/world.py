@@ -129,19 +129,11 @@ def build_world(
     plants = field.plants
     variety = next(v for v in corn.VARIETIES if v.name == field.variety)
     material = corn.add_corn_assets(spec)
-    ground_z = np.zeros(len(plants))
     for r in np.unique(plants.row):
         idx = np.flatnonzero(plants.row == r)
-        meshes = [
-            corn.plant_mesh(
-                corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])), rng
-            )
-            for i in idx
-        ]
-        positions = np.column_stack([plants.xy[idx], ground_z[idx]])
-        corn.add_mesh_geom(
-            spec, f"corn_row{r}", corn.merge_meshes(meshes, positions, plants.yaw[idx]), material
-        )
+        traits = [corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx]
+        mesh = corn.row_mesh(traits, plants.xy[idx], plants.yaw[idx], rng)
+        corn.add_mesh_geom(spec, f"corn_row{r}", mesh, material)
 
     for i, ((x, y), h) in enumerate(zip(plants.xy, plants.height, strict=True)):
         top = min(STALK_COLLIDER_HEIGHT, 0.8 * float(h))

@@ -156,7 +156,7 @@ _GIT_ENV = {
 
 @dataclass
 class Fault:
-    """Scripted answers for requests matching ``method`` and ``path_regex``: one status (or None = serve) each."""
+    """Scripted answers to requests matching ``method`` and ``path_regex``: a status each (None: serve)."""
 
     method: str
     path_regex: str
@@ -234,15 +234,18 @@ class HubServer:
         entry = self._tree(repo, self._resolve(repo, revision)).get(path)
         if entry is None or entry.kind != "file":
             raise KeyError(path)
-        return repo.lfs_path(entry.lfs[0]).read_bytes() if entry.lfs else repo.git("cat-file", "blob", entry.oid)
+        return (
+            repo.lfs_path(entry.lfs[0]).read_bytes() if entry.lfs else repo.git("cat-file", "blob", entry.oid)
+        )
 
     # -- internals used by the handler -----------------------------------------------------------
-    def take_fault(self, method: str, path: str) -> Fault | None:
+    def take_fault(self, method: str, path: str) -> HubError | None:
+        """The scripted error for this request, if a ``fail_requests`` plan says so."""
         with self._lock:
             for fault in self._faults:
                 if fault.method == method and fault.plan and re.search(fault.path_regex, path):
                     status = fault.plan.pop(0)
-                    return Fault(method, fault.path_regex, [status], fault.message) if status else None
+                    return HubError(status, fault.message) if status else None
         return None
 
     def sign(self, repo: Repo, oid: str, size: int) -> str:
@@ -265,7 +268,9 @@ class HubServer:
             )
             repo = Repo(repo_type, repo_id, git_dir, private, _iso())
             self._repos[(repo_type, repo_id)] = repo
-        self.commit(repo, "main", "initial commit", [("add", ".gitattributes", GITATTRIBUTES.encode())], new=True)
+        self.commit(
+            repo, "main", "initial commit", [("add", ".gitattributes", GITATTRIBUTES.encode())], new=True
+        )
         return repo, True
 
     def delete_repo(self, repo: Repo) -> None:
@@ -295,7 +300,9 @@ class HubServer:
                 continue
             meta, path = rec.decode().split("\t", 1)
             _mode, kind, oid, size = meta.split()
-            entry = Entry(path, "directory" if kind == "tree" else "file", oid, 0 if size == "-" else int(size))
+            entry = Entry(
+                path, "directory" if kind == "tree" else "file", oid, 0 if size == "-" else int(size)
+            )
             entries[path] = entry
             if entry.kind == "file" and entry.size <= 512:
                 small.append(entry)
@@ -319,14 +326,19 @@ class HubServer:
         parent_commit: str | None = None,
         new: bool = False,
     ) -> str:
-        """Apply ``ops`` (``("add", path, bytes)``, ``("lfs", path, (oid, size))``, ``("delete", path, None)``,
-        ``("delete_folder", path, None)``) on top of ``branch`` and advance it atomically."""
+        """Apply ``ops`` on top of ``branch`` and advance it atomically (compare-and-swap on the ref).
+
+        Ops: ``("add", path, bytes)``, ``("lfs", path, (oid, size))``, ``("delete", path, None)``,
+        ``("delete_folder", path, None)``.
+        """
         with repo.lock, tempfile.TemporaryDirectory() as tmp:
             parent = None if new else repo.rev_parse(f"refs/heads/{branch}")
             if parent is None and not new:
                 raise HubError(404, f"Invalid rev id: {branch}", "RevisionNotFound")
             if parent_commit is not None and parent_commit != parent:
-                raise HubError(412, f"A commit has happened since {parent_commit}. Please refresh and try again.")
+                raise HubError(
+                    412, f"A commit has happened since {parent_commit}. Please refresh and try again."
+                )
             env = {"GIT_INDEX_FILE": str(Path(tmp) / "index")}
             if parent:
                 repo.git("read-tree", parent, env=env)
@@ -350,9 +362,15 @@ class HubServer:
             if blob_files:
                 stdin = "".join(f"{b}\n" for b, _ in blob_files).encode()
                 oids = repo.git("hash-object", "-w", "--stdin-paths", input=stdin).decode().split()
-                index_lines += [f"100644 {oid}\t{path}" for oid, (_, path) in zip(oids, blob_files, strict=True)]
+                index_lines += [
+                    f"100644 {oid}\t{path}" for oid, (_, path) in zip(oids, blob_files, strict=True)
+                ]
             if index_lines:
-                repo.git("update-index", "--add", "--index-info", input=("\n".join(index_lines) + "\n").encode(), env=env)
+                stdin = "".join(f"{line}\n" for line in index_lines).encode()
+                try:
+                    repo.git("update-index", "--add", "--index-info", input=stdin, env=env)
+                except HubError as err:  # e.g. a file where the tree has a folder
+                    raise HubError(400, err.message) from None
             tree = repo.git("write-tree", env=env).decode().strip()
             args = ["commit-tree", tree, "-m", message] + (["-p", parent] if parent else [])
             commit = repo.git(*args).decode().strip()
@@ -392,7 +410,7 @@ class _Handler(BaseHTTPRequestHandler):
         try:
             self._authenticate()
             if fault := self.hub.take_fault(method, url.path):
-                raise HubError(fault.plan[0], fault.message)
+                raise fault
             for route_method, pattern, handler in _ROUTES:
                 if method in route_method and (m := re.fullmatch(pattern, url.path)):
                     status = handler(self, **{k: unquote(v) if v else v for k, v in m.groupdict().items()})
@@ -410,7 +428,9 @@ class _Handler(BaseHTTPRequestHandler):
         except Exception as err:  # a server bug: answer 500 with the reason instead of hanging the client
             status = 500
             with contextlib.suppress(OSError):
-                self._send(500, {"error": f"internal error: {type(err).__name__}: {err}"}, {"Connection": "close"})
+                self._send(
+                    500, {"error": f"internal error: {type(err).__name__}: {err}"}, {"Connection": "close"}
+                )
         finally:
             self.hub.requests.append((method, url.path, status))
 
@@ -494,7 +514,9 @@ class _Handler(BaseHTTPRequestHandler):
     # -- routes ----------------------------------------------------------------------------------
     def whoami(self) -> int:
         self._require_auth()
-        return self._send(200, {"type": "user", "name": self.hub.user, "orgs": [], "auth": {"type": "access_token"}})
+        return self._send(
+            200, {"type": "user", "name": self.hub.user, "orgs": [], "auth": {"type": "access_token"}}
+        )
 
     def create_repo(self) -> int:
         self._require_auth()
@@ -536,8 +558,10 @@ class _Handler(BaseHTTPRequestHandler):
                 meta, errors = None, [{"message": f"Invalid YAML in metadata: {err}"}]
             if meta is not None and not isinstance(meta, dict):
                 errors.append({"message": "Metadata must be a YAML mapping"})
-            elif isinstance(meta, dict) and "tags" in meta and not (
-                isinstance(meta["tags"], list) and all(isinstance(t, str) for t in meta["tags"])
+            elif (
+                isinstance(meta, dict)
+                and "tags" in meta
+                and not (isinstance(meta["tags"], list) and all(isinstance(t, str) for t in meta["tags"]))
             ):
                 errors.append({"message": '"tags" must be an array of strings'})
         if errors:
@@ -579,7 +603,9 @@ class _Handler(BaseHTTPRequestHandler):
 
     def refs(self, t: str, ns: str, name: str) -> int:
         repo = self._repo(t, ns, name)
-        out = repo.git("for-each-ref", "--format=%(refname) %(objectname) %(*objectname)", "refs/heads", "refs/tags")
+        out = repo.git(
+            "for-each-ref", "--format=%(refname) %(objectname) %(*objectname)", "refs/heads", "refs/tags"
+        )
         result: dict[str, list] = {"branches": [], "tags": [], "converts": [], "pullRequests": []}
         for line in out.decode().splitlines():
             ref, *oids = line.split()
@@ -613,7 +639,13 @@ class _Handler(BaseHTTPRequestHandler):
         for rec in filter(None, (r.strip("\n") for r in out.split("\x1e"))):
             oid, author, date, title, message = rec.split("\0", 4)
             items.append(
-                {"id": oid, "authors": [{"user": author}], "date": _iso(int(date)), "title": title, "message": message}
+                {
+                    "id": oid,
+                    "authors": [{"user": author}],
+                    "date": _iso(int(date)),
+                    "title": title,
+                    "message": message,
+                }
             )
         return self._send(200, items)
 
@@ -627,7 +659,11 @@ class _Handler(BaseHTTPRequestHandler):
             path = _check_path(f["path"])
             sample = base64.b64decode(f.get("sample", ""))
             lfs = f.get("size", 0) >= LFS_THRESHOLD or path.endswith(BINARY_SUFFIXES) or b"\0" in sample
-            info: dict[str, Any] = {"path": path, "uploadMode": "lfs" if lfs else "regular", "shouldIgnore": False}
+            info: dict[str, Any] = {
+                "path": path,
+                "uploadMode": "lfs" if lfs else "regular",
+                "shouldIgnore": False,
+            }
             existing = entries.get(path)
             if existing is not None and existing.kind == "file":
                 info["oid"] = existing.lfs[0] if existing.lfs else existing.oid
@@ -645,7 +681,9 @@ class _Handler(BaseHTTPRequestHandler):
         for obj in body.get("objects", []):
             oid, size = obj.get("oid"), obj.get("size")
             if not (isinstance(oid, str) and re.fullmatch(r"[0-9a-f]{64}", oid) and isinstance(size, int)):
-                objects.append({"oid": oid, "size": size, "error": {"code": 422, "message": "Invalid oid or size"}})
+                objects.append(
+                    {"oid": oid, "size": size, "error": {"code": 422, "message": "Invalid oid or size"}}
+                )
                 continue
             stored = repo.lfs_path(oid)
             item: dict[str, Any] = {"oid": oid, "size": size, "authenticated": True}
@@ -661,7 +699,7 @@ class _Handler(BaseHTTPRequestHandler):
 
     def lfs_upload(self, rt: str, ns: str, name: str, oid: str) -> int:
         repo = self.hub.repo(f"{ns}/{name}", rt)
-        size = int(self.query.get("size", "-1"))
+        size = int(self.query["size"]) if self.query.get("size", "").isdigit() else -1
         sig = self.query.get("sig", "")
         if repo is None or not hmac.compare_digest(sig, self.hub.sign(repo, oid, size)):
             raise HubError(403, "Invalid or missing upload signature")
@@ -742,7 +780,12 @@ class _Handler(BaseHTTPRequestHandler):
         return self._send(200, {"success": True, "commitOid": oid, "commitUrl": url, "pullRequestUrl": None})
 
     def _check_ref_name(self, name: str) -> None:
-        if not _REF_NAME.fullmatch(name) or ".." in name or name.endswith(".lock") or re.fullmatch(r"[0-9a-f]{40}", name):
+        if (
+            not _REF_NAME.fullmatch(name)
+            or ".." in name
+            or name.endswith(".lock")
+            or re.fullmatch(r"[0-9a-f]{40}", name)
+        ):
             raise HubError(400, f"Invalid reference name: {name!r}")
 
     def create_branch(self, t: str, ns: str, name: str, branch: str) -> int:
@@ -815,7 +858,9 @@ class _Handler(BaseHTTPRequestHandler):
         if entry.lfs:
             headers |= {"X-Linked-Etag": f'"{entry.lfs[0]}"', "X-Linked-Size": str(entry.lfs[1])}
         status = 200
-        if (rng := re.fullmatch(r"bytes=(\d+)-(\d*)", self.headers.get("Range", ""))) and self.command == "GET":
+        if (
+            rng := re.fullmatch(r"bytes=(\d+)-(\d*)", self.headers.get("Range", ""))
+        ) and self.command == "GET":
             start, end = int(rng[1]), int(rng[2]) if rng[2] else len(data) - 1
             if start >= len(data):
                 raise HubError(416, "Requested range not satisfiable")

@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = ("front", "left", "right")
@@ -45,7 +44,9 @@ def source_frame(episode: int, t: int) -> dict[str, np.ndarray]:
     frame: dict[str, np.ndarray] = {}
     for c, cam in enumerate(CAMERAS):
         base = 20 + 30 * c + 12 * t + 15 * episode + x // 2 + y // 2
-        frame[f"observation.images.{cam}"] = np.stack([base + 10 * ch for ch in range(3)], -1).astype(np.uint8)
+        frame[f"observation.images.{cam}"] = np.stack([base + 10 * ch for ch in range(3)], -1).astype(
+            np.uint8
+        )
     frame["observation.state"] = np.array([episode + t / 10, -t / 7], dtype=np.float32)
     frame["action"] = np.array([0.5 * t, episode - 0.25 * t], dtype=np.float32)
     return frame
@@ -134,7 +135,12 @@ def _download(repo_id: str, npz: str, revision: str | None = None) -> dict:
                 value = np.round(value.transpose(1, 2, 0) * 255).astype(np.uint8)
             arrays[key].append(value)
     np.savez(npz, **{k: np.stack(v) for k, v in arrays.items()})
-    return {"root": str(ds.root), "revision": ds.revision, "tasks": sorted(tasks), "num_episodes": ds.num_episodes}
+    return {
+        "root": str(ds.root),
+        "revision": ds.revision,
+        "tasks": sorted(tasks),
+        "num_episodes": ds.num_episodes,
+    }
 
 
 def _set_token(token: str) -> dict:
@@ -158,7 +164,8 @@ def run_child(hub: Any, tmp: Path, steps: list[tuple[str, dict]], token: str | N
     env = {
         k: v
         for k, v in os.environ.items()
-        if not k.startswith(("HF_", "HUGGING")) and k.lower() not in ("http_proxy", "https_proxy", "all_proxy")
+        if not k.startswith(("HF_", "HUGGING"))
+        and k.lower() not in ("http_proxy", "https_proxy", "all_proxy")
     }
     env |= {
         "HF_ENDPOINT": hub.endpoint,
@@ -174,7 +181,12 @@ def run_child(hub: Any, tmp: Path, steps: list[tuple[str, dict]], token: str | N
     job, out = tmp / "job.json", tmp / "result.json"
     job.write_text(json.dumps({"out": str(out), "steps": steps}))
     proc = subprocess.run(
-        [sys.executable, __file__, str(job)], env=env, cwd=REPO_ROOT, capture_output=True, text=True, timeout=300
+        [sys.executable, __file__, str(job)],
+        env=env,
+        cwd=REPO_ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0, f"child failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-8000:]}"
     return json.loads(out.read_text())
@@ -300,12 +312,19 @@ def test_failed_commits_leave_no_tag_and_retry_completes(hub_server, tmp_path: P
             *[
                 step
                 for _ in range(3)
-                for step in (("push", {"root": str(root), "repo_id": repo_id}), ("refs", {"repo_id": repo_id}))
+                for step in (
+                    ("push", {"root": str(root), "repo_id": repo_id}),
+                    ("refs", {"repo_id": repo_id}),
+                )
             ],
         ],
     )
     for failed in (first, second):
-        assert "HTTP 500" in failed["error"] and "disk full" in failed["error"] and "/commit/main" in failed["error"]
+        assert (
+            "HTTP 500" in failed["error"]
+            and "disk full" in failed["error"]
+            and "/commit/main" in failed["error"]
+        )
     assert refs1["tags"] == {} and refs2["tags"] == {}
     assert third == {"url": f"{hub_server.endpoint}/datasets/{repo_id}"}
     assert refs3["tags"] == {"v3.0": refs3["branches"]["main"]}
@@ -341,6 +360,58 @@ def test_private_repo_on_branch(hub_server, tmp_path: Path) -> None:
     assert refs["tags"] == {"v3.0": refs["branches"]["dev"]} and set(refs["branches"]) == {"main", "dev"}
     assert download["revision"] == "v3.0"
     assert_matches_source(npz)
+
+
+def test_server_checks_uploads_and_auth(hub_server) -> None:
+    import httpx
+
+    api = f"{hub_server.endpoint}/api/datasets/rowturn/checks"
+    auth = {"Authorization": f"Bearer {hub_server.token}"}
+    with httpx.Client(headers=auth) as client:
+        create = {"name": "checks", "organization": "rowturn", "type": "dataset"}
+        assert httpx.post(f"{hub_server.endpoint}/api/repos/create", json=create).status_code == 401
+        bad_auth = {"Authorization": "Bearer nope"}
+        assert (
+            httpx.get(f"{api}/refs", headers=bad_auth).headers["X-Error-Message"].startswith("Invalid cred")
+        )
+        url = client.post(f"{hub_server.endpoint}/api/repos/create", json=create).json()["url"]
+        again = client.post(f"{hub_server.endpoint}/api/repos/create", json=create)
+        assert again.status_code == 409 and again.json()["url"] == url
+
+        blob = b"\0binary payload" * 100
+        oid = hashlib.sha256(blob).hexdigest()
+        batch = {"operation": "upload", "transfers": ["basic"], "objects": [{"oid": oid, "size": len(blob)}]}
+        lfs = client.post(
+            f"{hub_server.endpoint}/datasets/rowturn/checks.git/info/lfs/objects/batch", json=batch
+        )
+        href = lfs.json()["objects"][0]["actions"]["upload"]["href"]
+        assert httpx.put(href, content=blob[:-1] + b"x").status_code == 400  # sha256 mismatch
+        assert httpx.put(href, content=blob[:-1]).status_code == 400  # size mismatch
+        assert httpx.put(href.replace("sig=", "sig=0"), content=blob).status_code == 403  # forged URL
+        assert httpx.put(href, content=blob).status_code == 200
+
+        def commit(*ops: dict) -> httpx.Response:
+            lines = [{"key": "header", "value": {"summary": "test"}}, *ops]
+            return client.post(f"{api}/commit/main", content="\n".join(json.dumps(op) for op in lines))
+
+        missing = {"path": "x.bin", "algo": "sha256", "oid": "0" * 64, "size": 1}
+        assert commit({"key": "lfsFile", "value": missing}).status_code == 422
+        wrong_size = {"path": "x.bin", "algo": "sha256", "oid": oid, "size": len(blob) + 1}
+        assert commit({"key": "lfsFile", "value": wrong_size}).status_code == 422
+        binary = {"path": "x.txt", "encoding": "base64", "content": "AAEC"}
+        assert commit({"key": "file", "value": binary}).status_code == 400
+        escape = {"path": "../x.txt", "encoding": "base64", "content": "aGk="}
+        assert commit({"key": "file", "value": escape}).status_code == 400
+        good = commit(
+            {"key": "lfsFile", "value": {"path": "x.bin", "algo": "sha256", "oid": oid, "size": len(blob)}}
+        )
+        assert good.status_code == 200
+        assert hub_server.read_file("rowturn/checks", good.json()["commitOid"], "x.bin") == blob
+
+        assert client.get(f"{api}/xet-write-token/main").status_code == 404
+        gone = client.delete(f"{api}/tag/v3.0")
+        assert gone.status_code == 404 and gone.headers["X-Error-Code"] == "RevisionNotFound"
+        assert client.get(f"{api}/no-such-route").json()["error"].startswith("no route")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@
 
   <asset>
     <texture name="sky" type="skybox" builtin="gradient" rgb1="0.45 0.62 0.88" rgb2="0.9 0.93 0.97"
-             width="256" height="256"/>
+             width="128" height="128"/>
   </asset>
 
   <worldbody>

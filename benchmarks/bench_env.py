@@ -1,0 +1,94 @@
+"""Env speed: steps/s with three cameras against a bare step-and-render loop, reset time, memory."""
+
+from __future__ import annotations
+
+import resource
+import time
+
+import numpy as np
+
+from lerobot_rowturn.env import CornRowTurnEnv  # first: it selects headless EGL before mujoco loads
+import mujoco  # noqa: I001
+from lerobot_rowturn.world import CAMERAS
+
+STEPS = 150
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def env_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    actions = np.column_stack([rng.uniform(0.2, 0.6, STEPS), rng.uniform(-2, 2, STEPS)]).astype(np.float32)
+    for a in actions[:5]:
+        env.step(a)
+    t = time.perf_counter()
+    for a in actions:
+        _, _, terminated, _, _ = env.step(a)
+        if terminated:  # restart off the clock is not possible mid-loop; keep stepping the ended state
+            pass
+    return STEPS / (time.perf_counter() - t)
+
+
+def bare_steps_per_s(env: CornRowTurnEnv) -> float:
+    """Step the env's own compiled model and render its three cameras with `mujoco.Renderer`."""
+    model, data = env.world.model, env.data
+    h, w = env.image_size
+    renderer = mujoco.Renderer(model, h, w)
+    option = mujoco.MjvOption()
+    option.geomgroup[3] = 0
+    substeps = round(env.control_dt / model.opt.timestep)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        mujoco.mj_step(model, data, nstep=substeps)
+    t = time.perf_counter()
+    for _ in range(STEPS):
+        data.ctrl[:] = rng.uniform(-5, 5, model.nu)
+        mujoco.mj_step(model, data, nstep=substeps)
+        for cam in CAMERAS:
+            renderer.update_scene(data, camera=cam, scene_option=option)
+            renderer.render()
+    rate = STEPS / (time.perf_counter() - t)
+    renderer.close()
+    return rate
+
+
+def main() -> dict[str, float]:
+    env = CornRowTurnEnv()
+    env.reset(seed=0)
+    env_rates, bare_rates = [], []
+    for seed in range(3):  # interleaved, so both see the same machine load
+        env_rates.append(env_steps_per_s(env, seed))
+        bare_rates.append(bare_steps_per_s(env))
+    resets = []
+    for seed in range(20):
+        t = time.perf_counter()
+        env.reset(seed=100 + seed)
+        resets.append(time.perf_counter() - t)
+    rss0 = _rss_mb()
+    for seed in range(200):
+        env.reset(seed=1000 + seed)
+    rss1 = _rss_mb()
+    env.close()
+    result = {
+        "env_steps_per_s": round(float(np.median(env_rates)), 1),
+        "bare_steps_per_s": round(float(np.median(bare_rates)), 1),
+        "env_over_bare": round(float(np.median(env_rates) / np.median(bare_rates)), 3),
+        "reset_s_median": round(float(np.median(resets)), 3),
+        "reset_s_max": round(float(np.max(resets)), 3),
+        "rss_mb_after_20_resets": round(rss0, 1),
+        "rss_mb_after_220_resets": round(rss1, 1),
+    }
+    for k, v in result.items():
+        print(f"{k:28s} {v}")
+    return result
+
+
+if __name__ == "__main__":
+    main()
