@@ -30,9 +30,7 @@ def env_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
         env.step(a)
     t = time.perf_counter()
     for a in actions:
-        _, _, terminated, _, _ = env.step(a)
-        if terminated:  # restart off the clock is not possible mid-loop; keep stepping the ended state
-            pass
+        env.step(a)  # an episode that ends early keeps stepping its final state: same work per step
     return STEPS / (time.perf_counter() - t)
 
 
@@ -71,6 +69,8 @@ def main() -> dict[str, float]:
         t = time.perf_counter()
         env.reset(seed=100 + seed)
         resets.append(time.perf_counter() - t)
+    for seed in range(30):  # let the allocator reach its working set
+        env.reset(seed=500 + seed)
     rss0 = _rss_mb()
     for seed in range(200):
         env.reset(seed=1000 + seed)
@@ -82,8 +82,8 @@ def main() -> dict[str, float]:
         "env_over_bare": round(float(np.median(env_rates) / np.median(bare_rates)), 3),
         "reset_s_median": round(float(np.median(resets)), 3),
         "reset_s_max": round(float(np.max(resets)), 3),
-        "rss_mb_after_20_resets": round(rss0, 1),
-        "rss_mb_after_220_resets": round(rss1, 1),
+        "rss_mb_before_200_resets": round(rss0, 1),
+        "rss_mb_after_200_resets": round(rss1, 1),
     }
     for k, v in result.items():
         print(f"{k:28s} {v}")

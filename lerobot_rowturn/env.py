@@ -264,28 +264,33 @@ class CornRowTurnEnv(gym.Env):
         return np.array(self._trajectory)
 
     def birdseye(self, size: int) -> np.ndarray:
-        """A top-down render of the headland end of the field, with the target lane marked."""
+        """A top-down view of the headland end of the field: plants as green dots, the target lane
+        shaded, the robot rendered and its trajectory in red."""
         f = self.field
         half = 0.5 * max(f.row_y[-1] - f.row_y[0] + 1.0, 5.0)
         centre = np.array([f.headland_x - half + 1.5, 0.5 * (f.row_y[0] + f.row_y[-1]), 0.0])
         fovy = self.world.model.vis.global_.fovy
         distance = half / np.tan(np.deg2rad(fovy) / 2)
         img = self._camera_rig().render_birdseye(self.world.model, self.data, centre, distance, size)
+        if img.shape[0] != size:
+            img = cv2.resize(img, (size, size), interpolation=cv2.INTER_LINEAR)
+        scale = size / (2 * half)
 
-        def px(x: float, y: float) -> tuple[int, int]:  # world (x, y) -> image (col, row); +x is up
-            return (
-                int(size / 2 - (y - centre[1]) / half * size / 2),
-                int(size / 2 - (x - centre[0]) / half * size / 2),
-            )
+        def px(xy: np.ndarray) -> np.ndarray:  # world (x, y) -> image (col, row); +x up, +y left
+            return np.column_stack(
+                [size / 2 - (xy[:, 1] - centre[1]) * scale, size / 2 - (xy[:, 0] - centre[0]) * scale]
+            ).astype(np.int32)
 
         lane = self.task.target_lane
-        y0, y1 = f.row_y[lane] + 0.12, f.row_y[lane + 1] - 0.12
         x1 = f.lane_end_x(lane)
+        corners = px(np.array([[x1 - 2.0, f.row_y[lane] + 0.1], [x1, f.row_y[lane + 1] - 0.1]]))
         overlay = img.copy()
-        cv2.rectangle(overlay, px(x1 - 2.0, y0), px(x1, y1), (255, 200, 0), -1)
-        img = cv2.addWeighted(overlay, 0.35, img, 0.65, 0)
-        pts = np.array([px(x, y) for x, y, _ in self._trajectory], np.int32)
-        cv2.polylines(img, [pts], False, (255, 60, 60), 1)
+        cv2.rectangle(overlay, tuple(corners[0]), tuple(corners[1]), (255, 200, 0), -1)
+        img = cv2.addWeighted(overlay, 0.4, img, 0.6, 0)
+        radius = max(1, round(0.03 * scale))
+        for c, r in zip(px(f.plants.xy), np.clip(f.plants.height * 0.02 * scale, radius, 3 * radius), strict=True):
+            cv2.circle(img, tuple(c), int(r), (40, 150, 40), -1)
+        cv2.polylines(img, [px(self.trajectory[:, :2])], False, (230, 40, 40), max(1, size // 200))
         return img
 
     # -- internals ----------------------------------------------------------------------------------------

@@ -13,6 +13,8 @@ import numpy as np
 
 HIDDEN_GROUPS = (3,)
 """Geom groups never drawn: colliders."""
+CORN_GROUP = 1
+"""Geom group of the corn meshes, hidden from above so the robot under the canopy stays visible."""
 
 
 class CameraRig:
@@ -27,6 +29,9 @@ class CameraRig:
         self._option = mujoco.MjvOption()
         for g in HIDDEN_GROUPS:
             self._option.geomgroup[g] = 0
+        self._top_option = mujoco.MjvOption()
+        for g in (*HIDDEN_GROUPS, CORN_GROUP):
+            self._top_option.geomgroup[g] = 0
         self._cams = [mujoco.MjvCamera() for _ in cameras]
         self._free = mujoco.MjvCamera()
         self._buffer = np.empty(0, np.uint8)
@@ -68,13 +73,14 @@ class CameraRig:
     def render_birdseye(
         self, model: mujoco.MjModel, data: mujoco.MjData, lookat: np.ndarray, distance: float, size: int
     ) -> np.ndarray:
-        """A top-down view centred on ``lookat``, as (size, size, 3) uint8."""
+        """A top-down view of the soil and robot centred on ``lookat``, as (size, size, 3) uint8, +x up."""
         self._bind(model)
+        size = min(size, model.vis.global_.offheight, model.vis.global_.offwidth)
         cam = self._free
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = lookat
-        cam.distance, cam.elevation, cam.azimuth = distance, -90.0, 90.0
-        mujoco.mjv_updateScene(model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        cam.distance, cam.elevation, cam.azimuth = distance, -90.0, 0.0
+        mujoco.mjv_updateScene(model, data, self._top_option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
         mujoco.mjr_render(mujoco.MjrRect(0, 0, size, size), self._scene, self._ctx)
         img = np.empty((size, size, 3), np.uint8)
         mujoco.mjr_readPixels(img, None, mujoco.MjrRect(0, 0, size, size), self._ctx)

@@ -152,6 +152,8 @@ def build_world(
             rgba=[0.3, 0.5, 0.2, 1],
         )
     model = spec.compile()
+    # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
+    mujoco.mj_clearCache(mujoco.mj_getCache())
     tex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "soil")
     adr = model.tex_adr[tex]
     model.tex_data[adr : adr + soil_rgb.size] = soil_rgb.ravel()
