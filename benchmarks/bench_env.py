@@ -7,8 +7,7 @@ import time
 
 import numpy as np
 
-from lerobot_rowturn.env import CornRowTurnEnv  # first: it selects headless EGL before mujoco loads
-import mujoco  # noqa: I001
+from lerobot_rowturn.env import CornRowTurnEnv
 from lerobot_rowturn.world import CAMERAS
 
 STEPS = 150
@@ -36,6 +35,8 @@ def env_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
 
 def bare_steps_per_s(env: CornRowTurnEnv) -> float:
     """Step the env's own compiled model and render its three cameras with `mujoco.Renderer`."""
+    import mujoco  # after lerobot_rowturn, which selects headless EGL
+
     model, data = env.world.model, env.data
     h, w = env.image_size
     renderer = mujoco.Renderer(model, h, w)

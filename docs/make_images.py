@@ -13,7 +13,9 @@ OUT = Path(__file__).parent
 def main() -> None:
     rows = []
     for preset, seed, init in (("default", 3, "row_end"), ("default", 8, "in_row"), ("paper", 5, "row_end")):
-        env = CornRowTurnEnv(preset, image_height=192, image_width=256, camera_noise=False, render_mode="rgb_array")
+        env = CornRowTurnEnv(
+            preset, image_height=192, image_width=256, camera_noise=False, render_mode="rgb_array"
+        )
         obs, _ = env.reset(seed=seed, options={"initial_condition": init})
         cams = [obs["pixels"][c] for c in ("left", "front", "right")]
         view = np.concatenate([*cams, env.birdseye(192)], axis=1)

@@ -8,6 +8,9 @@ forkserver workers) and the MuJoCo render context is rebuilt whenever the model 
 
 from __future__ import annotations
 
+import importlib
+import os
+
 import mujoco
 import numpy as np
 
@@ -17,12 +20,20 @@ CORN_GROUP = 1
 """Geom group of the corn meshes, hidden from above so the robot under the canopy stays visible."""
 
 
+def _gl_context(width: int, height: int):
+    """A GL context for the backend MUJOCO_GL names (default EGL), whatever was imported first."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend in ("egl", "osmesa"):
+        return importlib.import_module(f"mujoco.{backend}").GLContext(width, height)
+    return mujoco.GLContext(width, height)
+
+
 class CameraRig:
     """Renders named model cameras into (n, H, W, 3) uint8 arrays."""
 
     def __init__(self, cameras: tuple[str, ...], height: int, width: int) -> None:
         self.cameras, self.height, self.width = cameras, height, width
-        self._gl: mujoco.GLContext | None = None
+        self._gl = None
         self._ctx: mujoco.MjrContext | None = None
         self._model: mujoco.MjModel | None = None
         self._scene: mujoco.MjvScene | None = None
@@ -38,7 +49,7 @@ class CameraRig:
 
     def _bind(self, model: mujoco.MjModel) -> None:
         if self._gl is None:
-            self._gl = mujoco.GLContext(model.vis.global_.offwidth, model.vis.global_.offheight)
+            self._gl = _gl_context(model.vis.global_.offwidth, model.vis.global_.offheight)
         self._gl.make_current()
         if self._model is model:
             return
@@ -80,7 +91,9 @@ class CameraRig:
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = lookat
         cam.distance, cam.elevation, cam.azimuth = distance, -90.0, 0.0
-        mujoco.mjv_updateScene(model, data, self._top_option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        mujoco.mjv_updateScene(
+            model, data, self._top_option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
         mujoco.mjr_render(mujoco.MjrRect(0, 0, size, size), self._scene, self._ctx)
         img = np.empty((size, size, 3), np.uint8)
         mujoco.mjr_readPixels(img, None, mujoco.MjrRect(0, 0, size, size), self._ctx)

@@ -1,9 +1,9 @@
 """Builds the MuJoCo world for one generated field: scene + robot MJCF, ground, corn meshes, stalk colliders.
 
 Rendering on a CPU is draw-call bound, so each row's plants are merged into one visual mesh, while each
-stalk gets its own invisible capsule collider. Stalks are compliant: their contacts use MuJoCo's
-direct-stiffness soft constraints (`STALK_STIFFNESS`), so a stalk yields by a few centimetres like a
-bending stem and pushes back when released, without adding degrees of freedom to the simulation.
+stalk gets its own invisible capsule collider. Stalks are compliant: their contacts are soft springs
+(`STALK_TIMECONST`), so a stalk yields by a few centimetres like a bending stem and pushes back when
+released, without adding degrees of freedom to the simulation. The visual meshes do not bend.
 """
 
 from __future__ import annotations
@@ -18,11 +18,12 @@ from lerobot_rowturn.envs import SCENE_XML
 from lerobot_rowturn.field import Field
 
 CAMERAS = ("front", "left", "right")
-STALK_STIFFNESS = 1500.0
-"""Contact stiffness of a mature stalk (MuJoCo's direct solref, in 1/s^2): a 15 kg robot at 0.5 m/s
-stops a few centimetres into a mature row and backs out freely; younger plants yield more."""
-STALK_DAMPING = 50.0
+STALK_TIMECONST = 0.2
+"""Time constant (s) of a mature stalk's contact spring (MuJoCo solref, critically damped): under the
+robot's full traction a mature row yields about 3 cm and pushes back; younger, thinner plants are
+softer (time constant grows as 1 / (height / MATURE_HEIGHT)), so V6 corn gives way."""
 MATURE_HEIGHT = 2.4
+STALK_SOLIMP = [0.9, 0.95, 0.001, 0.5, 2.0]
 STALK_COLLIDER_HEIGHT = 0.45
 """Stalks collide up to this height (m); the robot is 0.33 m tall."""
 GROUND_MARGIN = 3.0
@@ -131,13 +132,15 @@ def build_world(
     material = corn.add_corn_assets(spec)
     for r in np.unique(plants.row):
         idx = np.flatnonzero(plants.row == r)
-        traits = [corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx]
+        traits = [
+            corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx
+        ]
         mesh = corn.row_mesh(traits, plants.xy[idx], plants.yaw[idx], rng)
         corn.add_mesh_geom(spec, f"corn_row{r}", mesh, material)
 
     for i, ((x, y), h) in enumerate(zip(plants.xy, plants.height, strict=True)):
         top = min(STALK_COLLIDER_HEIGHT, 0.8 * float(h))
-        stiffness = STALK_STIFFNESS * max(min(float(h) / MATURE_HEIGHT, 1.0) ** 2, 0.1)
+        timeconst = STALK_TIMECONST / max(min(float(h) / MATURE_HEIGHT, 1.0), 0.3)
         spec.worldbody.add_geom(
             name=f"stalk{i}",
             type=mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -147,8 +150,8 @@ def build_world(
             conaffinity=2,
             group=3,
             friction=[0.3, 0.005, 0.0001],
-            solref=[-stiffness, -STALK_DAMPING],
-            solimp=[0.0, 0.95, 0.05, 0.5, 2.0],
+            solref=[timeconst, 1.0],
+            solimp=STALK_SOLIMP,
             rgba=[0.3, 0.5, 0.2, 1],
         )
     model = spec.compile()

@@ -141,18 +141,18 @@ def test_crash_into_row_counts_contacts_and_robot_backs_out(env):
     env.reset(seed=2, options={"initial_condition": "in_row"})
     x, y = env.pose[0], env.field.lane_y[env.task.start_lane]
     start = np.array([x, y])
-    teleport(env, x, y, np.deg2rad(60))  # veer towards the left row, 0.38 m away
+    teleport(env, x, y, np.deg2rad(35))  # veer towards the left row, 0.38 m away
     for _ in range(12):
         _, _, terminated, _, info = env.step(np.array([0.4, 0.0], np.float32))
         assert not terminated
     assert info["contacts"] >= 1 and info["plants_hit"] >= 1
     pushed = env.pose[1] - start[1]
     assert 0.05 < pushed < 0.6, f"robot moved {pushed:.2f} m towards the row"
-    for _ in range(10):
+    for _ in range(6):
         _, _, terminated, _, info = env.step(np.array([-0.4, 0.0], np.float32))
     assert not terminated
-    assert env.pose[1] - start[1] < pushed - 0.2, "robot could not back out of the row"
-    assert not info["in_contact"]
+    assert env.pose[1] - start[1] < pushed - 0.1, "robot could not back out of the row"
+    assert not info["in_contact"], "robot still touches the corn after backing out"
 
 
 @pytest.mark.parametrize(
