@@ -288,7 +288,9 @@ class CornRowTurnEnv(gym.Env):
         cv2.rectangle(overlay, tuple(corners[0]), tuple(corners[1]), (255, 200, 0), -1)
         img = cv2.addWeighted(overlay, 0.4, img, 0.6, 0)
         radius = max(1, round(0.03 * scale))
-        for c, r in zip(px(f.plants.xy), np.clip(f.plants.height * 0.02 * scale, radius, 3 * radius), strict=True):
+        for c, r in zip(
+            px(f.plants.xy), np.clip(f.plants.height * 0.02 * scale, radius, 3 * radius), strict=True
+        ):
             cv2.circle(img, tuple(c), int(r), (40, 150, 40), -1)
         cv2.polylines(img, [px(self.trajectory[:, :2])], False, (230, 40, 40), max(1, size // 200))
         return img
