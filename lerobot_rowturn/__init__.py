@@ -2,10 +2,11 @@
 
 Importing the package registers ``CornRowTurn-v0`` with gymnasium, so both
 ``gym.make("CornRowTurn-v0")`` (after ``import lerobot_rowturn``) and
-``gym.make("lerobot_rowturn:CornRowTurn-v0")`` work.
+``gym.make("lerobot_rowturn:CornRowTurn-v0")`` work. LeRobot's env config lives in
+`lerobot_rowturn.lerobot_config`, imported by the plugin entry module `lerobot_env_rowturn`, so that
+using the env alone does not import torch.
 """
 
-import importlib.util
 import os
 
 # Headless rendering by default (EGL works on GPUs and on Mesa's CPU renderer); set MUJOCO_GL to override.
@@ -19,7 +20,3 @@ MAX_EPISODE_STEPS = 300
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="lerobot_rowturn.env:CornRowTurnEnv", max_episode_steps=MAX_EPISODE_STEPS)
-
-# The LeRobot env config is registered only where LeRobot is installed, so the env works on its own.
-if importlib.util.find_spec("lerobot") is not None:
-    from lerobot_rowturn import lerobot_config  # noqa: F401

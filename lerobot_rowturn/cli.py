@@ -17,7 +17,7 @@ STAGES = {
     "collect": "lerobot_rowturn.collect",
     "teleop": "lerobot_rowturn.teleop",
     "convert": "lerobot_rowturn.convert",
-    "push": "lerobot_rowturn.hub",
+    "push": "lerobot_rowturn.push",
     "eval": "lerobot_rowturn.evaluate",
     "quickstart": "lerobot_rowturn.quickstart",
 }
@@ -54,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, FileExistsError) as e:
         print(f"rowturn {args.stage}: error: {e}", file=sys.stderr)
         return 2
+    except RuntimeError as e:  # e.g. a failed hub push, whose message is already redacted
+        print(f"rowturn {args.stage}: failed: {e}", file=sys.stderr)
+        return 1
     if summary is not None:
         print(json.dumps(summary, sort_keys=True))
     return 0

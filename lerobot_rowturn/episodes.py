@@ -19,6 +19,7 @@ import json
 import os
 import shutil
 import uuid
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -187,7 +188,7 @@ def read_episode(path: Path) -> Episode:
             steps = {k: npz[k] for k in npz.files}
     except FileNotFoundError as e:
         raise EpisodeError(path, "steps.npz", "is missing") from e
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
         raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
     n = meta["num_frames"]
     for key, (_, shape) in STEP_FIELDS.items():
