@@ -1,0 +1,142 @@
+"""The teleop UI driven headless (SDL dummy video) by injected key, joystick and window events."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import numpy as np
+import pygame
+import pytest
+
+from lerobot_rowturn.cli import build_parser
+from lerobot_rowturn.env import CornRowTurnEnv
+from lerobot_rowturn.episodes import list_episodes, read_episode
+from lerobot_rowturn.teleop import GamepadDriver, KeyboardDriver, TeleopSession, window_size
+
+
+class ScriptedClock:
+    """A clock that never sleeps: on tick ``n`` it posts ``script[n]`` (events, or an exception to raise)."""
+
+    def __init__(self, script: dict[int, list]) -> None:
+        self.script, self.ticks = script, 0
+
+    def tick(self, framerate: float = 0) -> int:
+        items = self.script.get(self.ticks, [])
+        self.ticks += 1
+        for item in items:
+            if isinstance(item, BaseException):
+                raise item
+            pygame.event.post(item)
+        return 100
+
+
+def key(kind: int, k: int) -> pygame.event.Event:
+    return pygame.event.Event(kind, key=k, mod=0, unicode="", scancode=0)
+
+
+@pytest.fixture(scope="module")
+def env():
+    env = CornRowTurnEnv(image_height=48, image_width=64, initial_condition="in_row")
+    yield env
+    env.close()
+
+
+@pytest.fixture
+def screen():
+    pygame.init()
+    yield pygame.display.set_mode(window_size(48, 64))
+    pygame.quit()
+
+
+def session(env, out, screen, script, driver=None, **kwargs) -> TeleopSession:
+    return TeleopSession(env, out, driver or KeyboardDriver(), screen, clock=ScriptedClock(script), **kwargs)
+
+
+def test_keyboard_episode_follows_the_ramp_and_is_saved(env, screen, tmp_path):
+    # tick 0: idle, Enter posted; ticks 1..: recording. Up held for 10 steps, Left for 5, then released.
+    script = {
+        0: [key(pygame.KEYDOWN, pygame.K_RETURN)],
+        1: [key(pygame.KEYDOWN, pygame.K_UP)],
+        4: [key(pygame.KEYDOWN, pygame.K_a)],
+        9: [key(pygame.KEYUP, pygame.K_a)],
+        11: [key(pygame.KEYUP, pygame.K_UP)],
+        25: [key(pygame.KEYDOWN, pygame.K_RETURN)],
+    }
+    summary = session(env, tmp_path, screen, script, seed=5, episodes=1).run()
+    assert summary["episodes"] == 1 and summary["seeds"] == [5] and summary["ended"] == "limit"
+    ep = read_episode(tmp_path / "teleop-0000005")
+    assert ep.meta["source"] == "teleop" and ep.meta["seed"] == 5
+    assert ep.meta["task"]["description"] == "turn left, skip 1 row"
+    assert ep.meta["outcome"]["termination"] == "user_finished"
+    # events posted on tick n act on frame n (frame k is returned after tick k + 1); Enter on 25 finishes
+    assert ep.num_frames == 25
+    d = KeyboardDriver()
+    k = np.arange(25)
+    expected_v = np.where(
+        k <= 10, np.minimum(k * d.v_rise * 0.1, d.v_max), np.maximum(0.6 - (k - 10) * 0.08, 0)
+    )
+    v, omega = ep.steps["action"].T
+    np.testing.assert_allclose(v, expected_v, atol=1e-6)
+    expected_omega = np.zeros(25)
+    expected_omega[4:12] = [1.5, 3.0, 4.5, 6.0, 6.0, 4.0, 2.0, 0.0]  # rise 15 rad/s^2 to 6, fall 20 rad/s^2
+    np.testing.assert_allclose(omega, expected_omega, atol=1e-5)
+    assert ep.steps["pose"][-1, 0] > ep.steps["pose"][0, 0] + 0.3
+
+
+def test_gamepad_axes_and_buttons(env, screen, tmp_path):
+    axis = pygame.JOYAXISMOTION
+    script = {
+        0: [pygame.event.Event(pygame.JOYBUTTONDOWN, button=0, joy=0, instance_id=0)],
+        1: [pygame.event.Event(axis, axis=1, value=-1.0, joy=0, instance_id=0)],
+        3: [pygame.event.Event(axis, axis=3, value=-0.55, joy=0, instance_id=0)],
+        5: [pygame.event.Event(axis, axis=3, value=0.05, joy=0, instance_id=0)],
+        7: [pygame.event.Event(pygame.JOYBUTTONDOWN, button=0, joy=0, instance_id=0)],
+    }
+    summary = session(env, tmp_path, screen, script, GamepadDriver(), seed=0, episodes=1).run()
+    assert summary["episodes"] == 1
+    action = read_episode(tmp_path / "teleop-0000000").steps["action"]
+    np.testing.assert_allclose(action[:, 0], [0.0, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6], atol=1e-6)
+    np.testing.assert_allclose(action[:, 1], [0.0, 0.0, 0.0, 3.0, 3.0, 0.0, 0.0], atol=1e-5)  # 0.05: deadzone
+
+
+def test_discard_writes_nothing_and_skips_the_seed(env, screen, tmp_path):
+    script = {
+        0: [key(pygame.KEYDOWN, pygame.K_RETURN)],
+        1: [key(pygame.KEYDOWN, pygame.K_UP)],
+        6: [key(pygame.KEYDOWN, pygame.K_BACKSPACE)],
+        8: [key(pygame.KEYDOWN, pygame.K_ESCAPE)],
+    }
+    summary = session(env, tmp_path, screen, script, seed=3).run()
+    assert summary == {**summary, "episodes": 0, "discarded": 1, "ended": "quit"}
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_rerecord_reuses_the_seed_and_existing_seeds_are_skipped(env, screen, tmp_path):
+    (tmp_path / "teleop-0000002").mkdir()  # already on disk: seed 2 is skipped
+    finish = [key(pygame.KEYDOWN, pygame.K_RETURN)]
+    script = {0: finish, 3: [key(pygame.KEYDOWN, pygame.K_r)], 4: finish, 6: finish}
+    summary = session(env, tmp_path, screen, script, seed=2, episodes=1).run()
+    assert summary["seeds"] == [3] and read_episode(tmp_path / "teleop-0000003").num_frames == 2
+
+
+@pytest.mark.parametrize("stop", ["close", "ctrl-c"])
+def test_closing_or_interrupting_keeps_finished_episodes(env, screen, tmp_path, stop):
+    ending = pygame.event.Event(pygame.QUIT) if stop == "close" else KeyboardInterrupt()
+    enter = [key(pygame.KEYDOWN, pygame.K_RETURN)]
+    script = {0: enter, 4: enter, 5: enter, 9: [ending]}  # one episode of 4 frames, then a second cut short
+    summary = session(env, tmp_path, screen, script, seed=0).run()
+    assert summary["episodes"] == 1 and summary["ended"] == ("quit" if stop == "close" else "interrupted")
+    assert [p.name for p in list_episodes(tmp_path)] == ["teleop-0000000"]
+    assert [p.name for p in tmp_path.iterdir()] == ["teleop-0000000"]  # no temporary folder left
+    assert read_episode(tmp_path / "teleop-0000000").num_frames == 4
+
+
+def test_help_lists_the_keys(capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["teleop", "--help"])
+    text = capsys.readouterr().out
+    for needle in ("Up / W", "Backspace", "re-record", "deadzone", "--device"):
+        assert needle in text
