@@ -78,8 +78,10 @@ def run_episode(
     out_dir: Path | None = None,
     options: dict[str, Any] | None = None,
     max_steps: int = 300,
+    extra_meta: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], Path | None]:
-    """Roll ``controller`` out for one episode; with ``out_dir``, record it. Returns (outcome, path)."""
+    """Roll ``controller`` out for one episode; with ``out_dir``, record it (``extra_meta`` joins its
+    metadata). Returns (outcome, path)."""
     obs, info = env.reset(seed=seed, options=options)
     controller.reset(env)
     writer = None
@@ -87,7 +89,7 @@ def run_episode(
         writer = EpisodeWriter(
             Path(out_dir),
             episode_id(source, seed),
-            episode_meta(env, source, seed),
+            {**episode_meta(env, source, seed), **(extra_meta or {})},
             fps=env.metadata["render_fps"],
             image_shape=env.image_size,
         )

@@ -299,7 +299,5 @@ def crash_stats(out: Path, seeds: list[int] | None = None) -> dict[str, float]:
 
 
 def from_args(seed: int, args: object) -> SyntheticOperator:
-    """`collect` expert factory: the default configuration (``--crash-rate`` if the CLI has it)."""
-    rate = getattr(args, "crash_rate", None)
-    config = SyntheticOperatorConfig() if rate is None else SyntheticOperatorConfig(crash_rate=rate)
-    return SyntheticOperator(seed, config)
+    """`collect` expert factory: the default configuration with ``--crash-rate``."""
+    return SyntheticOperator(seed, SyntheticOperatorConfig(crash_rate=args.crash_rate))

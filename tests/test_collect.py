@@ -1,0 +1,114 @@
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from lerobot_rowturn import collect
+from lerobot_rowturn.episodes import list_episodes, read_episode
+
+OPTIONS = [
+    "--initial-condition",
+    "row_end",
+    "--rows-to-skip",
+    "1",
+    "--image-height",
+    "48",
+    "--image-width",
+    "64",
+]
+
+
+def _args(out, *extra: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    collect.add_arguments(parser)
+    return parser.parse_args(["--out", str(out), "--seed", "40", *OPTIONS, *extra])
+
+
+def _steps(out):
+    return {p.name: read_episode(p) for p in list_episodes(out)}
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+    out = tmp_path_factory.mktemp("episodes")
+    args = _args(out, "--episodes", "3", "--workers", "2", "--max-steps", "40", "--perturb", "dart")
+    return out, collect.run(args)
+
+
+def test_collection_writes_whole_episodes_matching_seeds_and_options(collected):
+    out, summary = collected
+    assert summary["episodes"] == summary["collected"] == 3 and summary["skipped"] == 0
+    assert set(summary) >= {
+        "successes",
+        "success_rate",
+        "mean_contacts",
+        "median_contacts",
+        "episodes_per_min",
+    }
+    assert sum(summary["terminations"].values()) == 3
+    episodes = _steps(out)
+    assert sorted(episodes) == ["mpc-0000040", "mpc-0000041", "mpc-0000042"]
+    for name, episode in episodes.items():
+        meta = episode.meta
+        assert meta["seed"] == int(name.split("-")[1]) and meta["source"] == "mpc"
+        assert meta["initial_condition"] == "row_end" and meta["task"]["rows_to_skip"] == 1
+        assert meta["field_preset"] == "default" and meta["image_shape"] == [48, 64, 3]
+        assert episode.frames("front").shape == (episode.num_frames, 48, 64, 3)
+        perturbed = episode.steps["perturbed"]
+        assert perturbed.any()
+        assert np.array_equal(perturbed, episode.steps["segment"] == 1)
+        assert np.array_equal(episode.steps["action"][~perturbed], episode.steps["command"][~perturbed])
+        assert not np.array_equal(episode.steps["action"][perturbed], episode.steps["command"][perturbed])
+
+
+def test_rerun_skips_episodes_on_disk(collected):
+    out, summary = collected
+    before = {p.name: (p / "meta.json").stat().st_mtime_ns for p in list_episodes(out)}
+    again = collect.run(
+        _args(out, "--episodes", "3", "--workers", "2", "--max-steps", "40", "--perturb", "dart")
+    )
+    assert again["collected"] == 0 and again["skipped"] == 3
+    assert {k: again[k] for k in ("successes", "mean_contacts", "terminations")} == {
+        k: summary[k] for k in ("successes", "mean_contacts", "terminations")
+    }
+    assert before == {p.name: (p / "meta.json").stat().st_mtime_ns for p in list_episodes(out)}
+
+
+def test_worker_count_does_not_change_results(collected, tmp_path):
+    out, _ = collected
+    collect.run(
+        _args(tmp_path, "--episodes", "2", "--workers", "1", "--max-steps", "40", "--perturb", "dart")
+    )
+    single, pooled = _steps(tmp_path), _steps(out)
+    for name, episode in single.items():
+        other = pooled[name]
+        assert json.dumps(episode.meta["outcome"]) == json.dumps(other.meta["outcome"])
+        for key in ("action", "command", "pose", "segment"):
+            assert np.array_equal(episode.steps[key], other.steps[key]), (name, key)
+
+
+def test_unknown_rows_to_skip_is_rejected():
+    with pytest.raises(SystemExit):
+        _args("x", "--rows-to-skip", "one")
+
+
+def test_synthetic_teleop_collection_reports_crash_rates(tmp_path):
+    args = _args(
+        tmp_path,
+        "--expert",
+        "synthetic-teleop",
+        "--episodes",
+        "2",
+        "--workers",
+        "1",
+        "--max-steps",
+        "30",
+        "--crash-rate",
+        "1.0",
+    )
+    summary = collect.run(args)
+    assert summary["episodes"] == 2 and {"crash_rate", "recovery_rate"} <= set(summary)
+    meta = read_episode(list_episodes(tmp_path)[0]).meta
+    assert meta["source"] == "teleop_synthetic"
+    assert meta["collection"]["expert"] == "synthetic-teleop" and meta["collection"]["crash_rate"] == 1.0

@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+
+from lerobot_rowturn import mpc
+from lerobot_rowturn.env import CornRowTurnEnv
+from lerobot_rowturn.field import generate_field, make_field_config
+from lerobot_rowturn.identify import identify
+from lerobot_rowturn.mpc import MU, NU, MPCController, PathTracker, SolveResult
+from lerobot_rowturn.planner import plan_turn
+from lerobot_rowturn.recording import run_episode
+from lerobot_rowturn.task import Task
+
+
+def test_cached_gains_match_a_fresh_identification():
+    fit = identify([(0.3, 3.0), (0.3, -3.0), (0.5, 1.5), (0.15, -1.5), (0.5, 0.0)], seeds=(0,), hold_s=1.5)
+    assert fit.mu == pytest.approx(MU, abs=0.05)
+    assert fit.nu == pytest.approx(NU, abs=0.03)
+
+
+@pytest.mark.parametrize(("direction", "skip"), [("left", 0), ("right", 2)])
+def test_tracks_the_path_on_the_kinematic_model(direction, skip):
+    field = generate_field(make_field_config("default"), np.random.default_rng(0))
+    path = plan_turn(field, Task(3, direction, skip), 2.0)
+    tracker = PathTracker(path)
+    pose, errors = np.array([2.0, field.lane_y[3] + 0.1, 0.05]), []
+    for _ in range(300):
+        result = tracker.solve(pose)
+        assert result.ok, result.status
+        v, omega = result.command
+        assert abs(v) + 0.135 * abs(omega) <= 0.8 + 1e-6  # the wheel-speed limit
+        for _ in range(10):  # 0.1 s of the model the MPC uses
+            pose = pose + 0.01 * np.array([MU * v * np.cos(pose[2]), MU * v * np.sin(pose[2]), NU * omega])
+        errors.append(abs(path.cross_track(pose[:2], tracker.index)))
+        if tracker.index >= len(path) - 2:
+            break
+    assert tracker.index >= len(path) - 2
+    assert max(errors[10:]) < 0.05
+
+
+def _max_deviation(trajectory: np.ndarray, path_xy: np.ndarray) -> float:
+    return float(np.sqrt(((trajectory[:, None, :2] - path_xy[None]) ** 2).sum(-1)).min(1).max())
+
+
+def test_succeeds_in_the_env_on_seeded_episodes():
+    env = CornRowTurnEnv(image_height=16, image_width=16, camera_noise=False, rows_to_skip=(1, 2))
+    cases = [(7, "left", "row_end"), (8, "right", "in_row"), (9, "right", "row_end")]
+    for seed, direction, init in cases:
+        controller = MPCController()
+        options = {"direction": direction, "initial_condition": init}
+        outcome, _ = run_episode(env, controller, seed=seed, source="mpc", options=options)
+        assert outcome["success"], (seed, outcome)
+        assert outcome["contacts"] == 0, (seed, outcome)
+        assert _max_deviation(env.trajectory, controller.path.xy) < 0.2
+    env.close()
+
+
+def test_stops_with_a_reason_when_the_solver_fails_or_the_path_is_lost(monkeypatch):
+    env = CornRowTurnEnv(image_height=16, image_width=16, camera_noise=False)
+    lost = MPCController(max_cross_track=0.0)
+    outcome, _ = run_episode(env, lost, seed=1, source="mpc")
+    assert outcome["termination"] == "off_path" and lost.stop_reason == "off_path"
+
+    failing = MPCController()
+    monkeypatch.setattr(
+        mpc.PathTracker,
+        "solve",
+        lambda self, pose: SolveResult(np.zeros(2), "Infeasible_Problem_Detected", False, 0.0),
+    )
+    outcome, _ = run_episode(env, failing, seed=1, source="mpc")
+    assert outcome["termination"] == "solver_failed:Infeasible_Problem_Detected"
+    assert outcome["steps"] == mpc.MAX_FAILURES - 1
+    env.close()
