@@ -148,7 +148,8 @@ class CornRowTurnEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
+        # LeRobot's rollout passes its own options (``lerobot_new_rollout``); they are not ours.
+        options = {k: v for k, v in (options or {}).items() if not k.startswith("lerobot_")}
         unknown = set(options) - {"direction", "rows_to_skip", "start_lane", "initial_condition"}
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}")

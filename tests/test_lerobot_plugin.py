@@ -1,0 +1,299 @@
+"""LeRobot integration: discovery, the env config, success reaching lerobot-eval's aggregation, stock
+``lerobot-train``/``lerobot-eval`` on a tiny dataset, ``rowturn eval`` and the bird's-eye plots."""
+
+import argparse
+import importlib.metadata
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("lerobot")
+
+from lerobot.envs.configs import EnvConfig  # noqa: E402
+from lerobot.envs.utils import env_to_policy_features, preprocess_observation  # noqa: E402
+from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
+from lerobot.utils.import_utils import register_third_party_plugins  # noqa: E402
+
+from lerobot_rowturn import evaluate  # noqa: E402
+from lerobot_rowturn.env import CornRowTurnEnv  # noqa: E402
+from lerobot_rowturn.lerobot_config import CornRowTurnEnvConfig, policy_config_path  # noqa: E402
+from lerobot_rowturn.metrics import read_jsonl  # noqa: E402
+from lerobot_rowturn.plots import birdseye_figure, load_demonstrations, tracks_from_records  # noqa: E402
+
+H, W = 48, 64
+SMALL = {"image_height": H, "image_width": W}
+BIN = Path(sys.executable).parent
+ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1"}
+KEYS = {
+    "observation.images.front",
+    "observation.images.left",
+    "observation.images.right",
+    "observation.state",
+}
+
+
+def test_discovered_by_distribution_name():
+    assert importlib.metadata.distribution("lerobot_env_rowturn").metadata["Name"] == "lerobot_env_rowturn"
+    register_third_party_plugins()
+    assert EnvConfig.get_choice_class("cornrowturn") is CornRowTurnEnvConfig
+
+
+def test_features_match_the_observations():
+    cfg = CornRowTurnEnvConfig(**SMALL, episode_length=5)
+    policy_features = env_to_policy_features(cfg)
+    assert set(policy_features) == KEYS | {"action"}
+    assert policy_features["observation.images.front"].shape == (3, H, W)
+    assert cfg.gym_kwargs["max_episode_steps"] == 5 and cfg.gym_kwargs["control_hz"] == cfg.fps == 10
+    vec = cfg.create_envs(n_envs=1)["cornrowturn"][0]
+    try:
+        obs, _ = vec.reset(seed=[0], options={"lerobot_new_rollout": True})
+        batch = preprocess_observation(obs)
+        assert set(batch) == KEYS
+        assert batch["observation.images.left"].shape == (1, 3, H, W)
+        assert vec.call("_max_episode_steps") == (5,)
+        assert vec.call("task_description") == ("turn left, skip 1 row",)
+    finally:
+        vec.close()
+
+
+def _teleport_to_success(env: CornRowTurnEnv) -> None:
+    f, lane = env.field, env.task.target_lane
+    x, y, yaw = f.lane_end_x(lane) - 2.5, f.lane_y[lane], np.pi
+    env.data.qpos[:3] = [x, y, 0.01]
+    env.data.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+    env.data.qvel[:] = 0
+
+
+class TeleportPolicy(torch.nn.Module):
+    """Stands still, but puts sub-env ``i`` into its target lane before step ``at[i]``."""
+
+    def __init__(self, vec, at: list[int]) -> None:
+        super().__init__()
+        self.vec, self.at, self.t = vec, at, 0
+
+    def reset(self) -> None:
+        self.t = 0
+
+    def select_action(self, batch):
+        for i, k in enumerate(self.at):
+            if self.t == k:
+                _teleport_to_success(self.vec.envs[i].unwrapped)
+        self.t += 1
+        return torch.zeros(self.vec.num_envs, 2)
+
+
+def test_success_reaches_rollout_and_metrics(tmp_path):
+    """Env 0 succeeds while env 1 runs (``final_info``), env 1 later; plain steps carry ``is_success``."""
+    path = tmp_path / "m.jsonl"
+    cfg = CornRowTurnEnvConfig(**SMALL, episode_length=12, metrics_path=str(path), render_mode=None)
+    vec = cfg.create_envs(n_envs=2)["cornrowturn"][0]
+    identity = lambda x: x  # noqa: E731
+    try:
+        vec.reset(seed=[0, 1])
+        _, _, terminated, _, info = vec.step(np.zeros((2, 2), np.float32))
+        assert (
+            not terminated.any() and "final_info" not in info and info["is_success"].tolist() == [False] * 2
+        )
+        out = rollout(vec, TeleportPolicy(vec, [2, 5]), identity, identity, identity, identity, seeds=[7, 8])
+    finally:
+        vec.close()
+    assert out["success"].any(dim=1).tolist() == [True, True]
+    assert int(out["done"][0].float().argmax()) == 2 and int(out["done"][1].float().argmax()) == 5
+    records = read_jsonl(path)
+    assert [(r["seed"], r["success"], r["steps"]) for r in records] == [(7, True, 3), (8, True, 6)]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory) -> Path:
+    """A 3-episode LeRobotDataset at 48x64 from a trivial weaving controller."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path_factory.mktemp("data") / "ds"
+    image = {"dtype": "video", "shape": (H, W, 3), "names": ["height", "width", "channels"]}
+    vw = {"dtype": "float32", "shape": (2,), "names": ["v", "omega"]}
+    features = {**{k: image for k in KEYS - {"observation.state"}}, "observation.state": vw, "action": vw}
+    ds = LeRobotDataset.create("local/rowturn_test", fps=10, features=features, root=root, use_videos=True)
+    env = CornRowTurnEnv(**SMALL)
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        for t in range(25):
+            action = np.array([0.5, 0.4 * np.sin(t / 4)], np.float32)
+            frame = {f"observation.images.{c}": img for c, img in obs["pixels"].items()}
+            ds.add_frame({**frame, "observation.state": obs["agent_pos"], "action": action, "task": "turn"})
+            obs, *_ = env.step(action)
+        ds.save_episode(parallel_encoding=False)
+    ds.finalize()
+    env.close()
+    return root
+
+
+@pytest.fixture(scope="module")
+def checkpoint(dataset, tmp_path_factory) -> tuple[Path, Path]:
+    """Two steps of stock lerobot-train from the cpu-tiny config, with its eval on async envs at step 2."""
+    out = tmp_path_factory.mktemp("train")
+    metrics = out / "train_metrics.jsonl"
+    command = [
+        str(BIN / "lerobot-train"),
+        f"--config_path={policy_config_path('cpu-tiny')}",
+        "--dataset.repo_id=local/rowturn_test",
+        f"--dataset.root={dataset}",
+        f"--env.image_height={H}",
+        f"--env.image_width={W}",
+        "--env.episode_length=20",
+        f"--env.metrics_path={metrics}",
+        "--steps=2",
+        "--save_freq=2",
+        "--env_eval_freq=2",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        "--batch_size=4",
+        "--log_freq=1",
+        f"--output_dir={out / 'run'}",
+    ]
+    done = subprocess.run(command, env=ENV, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return out / "run/checkpoints/last/pretrained_model", metrics
+
+
+def _valid(records: list[dict], n: int) -> None:
+    assert len(records) == n and len({r["run_id"] for r in records}) == 1
+    for r in records:
+        assert r["termination"] in {"success", "time_limit", "wrong_lane", "stuck", "out_of_field"}
+        assert r["path_length_m"] >= 0 and r["steps"] >= 1 and len(r["trajectory"]) == r["steps"] + 1
+
+
+def test_train_and_in_training_eval(checkpoint):
+    model, metrics = checkpoint
+    config = json.loads((model / "config.json").read_text())
+    assert config["pretrained_backbone_weights"] is None and config["noise_scheduler_type"] == "DDIM"
+    assert set(config["input_features"]) == KEYS
+    _valid(read_jsonl(metrics), 2)
+
+
+def test_stock_lerobot_eval(checkpoint, tmp_path):
+    model, _ = checkpoint
+    metrics = tmp_path / "eval_metrics.jsonl"
+    command = [
+        str(BIN / "lerobot-eval"),
+        f"--policy.path={model}",
+        "--policy.device=cpu",
+        "--env.type=cornrowturn",
+        f"--env.image_height={H}",
+        f"--env.image_width={W}",
+        "--env.episode_length=15",
+        f"--env.metrics_path={metrics}",
+        "--eval.n_episodes=2",
+        "--eval.batch_size=2",
+        f"--output_dir={tmp_path / 'eval'}",
+    ]
+    done = subprocess.run(command, env=ENV, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    overall = json.loads((tmp_path / "eval/eval_info.json").read_text())["overall"]
+    assert overall["n_episodes"] == 2 and 0.0 <= overall["pc_success"] <= 100.0
+    records = read_jsonl(metrics, start_seed=1000, n_episodes=2)
+    _valid(records, 2)
+    assert [r["seed"] for r in records] == [1000, 1001]
+    assert [r["success"] for r in records].count(True) == overall["pc_success"] / 50
+
+
+def _rowturn_eval(argv: list[str]) -> dict:
+    parser = argparse.ArgumentParser()
+    evaluate.add_arguments(parser)
+    return evaluate.run(parser.parse_args(argv))
+
+
+def test_rowturn_eval_policy(checkpoint, tmp_path):
+    model, _ = checkpoint
+    argv = [
+        f"--policy.path={model}",
+        "--episodes=1",
+        "--batch-size=1",
+        "--episode-length=10",
+        f"--out={tmp_path}",
+    ]
+    summary = _rowturn_eval(argv)
+    assert summary["episodes"] == 1 and summary["success_rate"] in (0.0, 1.0)
+    overall = json.loads((tmp_path / "lerobot_eval/eval_info.json").read_text())["overall"]
+    assert overall["pc_success"] == 100 * summary["success_rate"]
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["overall"]["episodes"] == 1 and metrics["by"]["direction"].keys() == {"left"}
+    _valid(read_jsonl(tmp_path / "episodes.jsonl"), 1)
+    assert (tmp_path / "birdseye.png").is_file() and (tmp_path / "metrics.md").is_file()
+
+
+def test_rowturn_eval_mpc_expert(tmp_path):
+    pytest.importorskip("lerobot_rowturn.mpc", reason="the MPC expert (lerobot_rowturn.mpc) is not there yet")
+    summary = _rowturn_eval(
+        [
+            "--expert=mpc",
+            "--episodes=2",
+            "--direction=both",
+            f"--out={tmp_path}",
+            f"--image-height={H}",
+            f"--image-width={W}",
+        ]
+    )
+    assert summary["episodes"] == 2 and summary["success_rate"] == 1.0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["overall"]["rows_skipped_hist"] == {"1": 2}
+    assert (tmp_path / "metrics.md").read_text().count("| **all** | 2 | 100.0%") == 1
+    assert (tmp_path / "birdseye.png").stat().st_size > 20_000
+
+
+def test_plots_demos_beside_rollouts(tmp_path):
+    """Raw episodes and a converted dataset's pose extras both load and render beside eval rollouts."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from lerobot_rowturn.recording import Decision, run_episode
+
+    class Weave:
+        stop_reason = None
+
+        def reset(self, env):
+            self.t = 0
+
+        def act(self, obs, info):
+            self.t += 1
+            return Decision(action=np.array([0.6, 0.5 * np.sin(self.t / 5)], np.float32))
+
+    env = CornRowTurnEnv(**SMALL)
+    raw = tmp_path / "raw"
+    records = []
+    for seed in (0, 1):
+        outcome, path = run_episode(env, Weave(), seed=seed, source="mpc", out_dir=raw, max_steps=40)
+        meta = json.loads((path / "meta.json").read_text())
+        pose = np.load(path / "steps.npz")["pose"]
+        field = {**meta["field"], "headland_x": meta["field_params"]["row_length"]}
+        records.append(
+            {**meta["task"], "success": outcome["success"], "trajectory": pose.tolist(), "field": field}
+        )
+    env.close()
+    demos = load_demonstrations(raw)
+    assert [len(t.xy) for t in demos] == [40, 40]
+
+    ds = tmp_path / "ds"
+    (ds / "meta").mkdir(parents=True)
+    (ds / "data/chunk-000").mkdir(parents=True)
+    (ds / "meta/info.json").write_text("{}")
+    rows = [
+        json.loads((p / "meta.json").read_text()) | {"episode_index": i}
+        for i, p in enumerate(sorted(raw.iterdir()))
+    ]
+    (ds / "meta/rowturn_episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    poses = [np.load(p / "steps.npz")["pose"] for p in sorted(raw.iterdir())]
+    table = pa.table({"episode_index": np.repeat([0, 1], 40), "info.pose": list(np.concatenate(poses))})
+    pq.write_table(table, ds / "data/chunk-000/file-000.parquet")
+    from_dataset = load_demonstrations(ds)
+    assert all(np.allclose(a.xy, b.xy, atol=1e-5) for a, b in zip(from_dataset, demos, strict=True))
+
+    png = birdseye_figure(
+        {"demonstrations": demos, "evaluation": tracks_from_records(records)}, tmp_path / "b.png"
+    )
+    assert png.stat().st_size > 20_000
