@@ -31,16 +31,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group(required=True)
     who.add_argument("--policy.path", dest="policy_path", type=Path, help="a LeRobot pretrained_model folder")
     who.add_argument("--expert", choices=_expert_names(), help="an expert from `rowturn collect`")
-    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=10, help="number of evaluation episodes")
     parser.add_argument(
         "--seed", type=int, default=1000, help="episode k uses seed + k (lerobot-eval's default)"
     )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--preset", default="default", help="field preset (default, paper)")
-    parser.add_argument("--direction", choices=("left", "right", "both"), default="left")
-    parser.add_argument("--rows-to-skip", type=int, choices=(0, 1, 2, 3), default=1)
-    parser.add_argument("--initial-condition", choices=("in_row", "row_end", "both"), default="both")
-    parser.add_argument("--init-noise-scale", type=float, default=1.0)
+    parser.add_argument(
+        "--direction",
+        choices=("left", "right", "both"),
+        default="left",
+        help="turn side (both: drawn per episode)",
+    )
+    parser.add_argument("--rows-to-skip", type=int, choices=(0, 1, 2, 3), default=1, help="rows to skip")
+    parser.add_argument(
+        "--initial-condition",
+        choices=("in_row", "row_end", "both"),
+        default="both",
+        help="start pose (both: drawn per episode)",
+    )
+    parser.add_argument("--init-noise-scale", type=float, default=1.0, help="widens the initial pose noise")
     parser.add_argument("--episode-length", type=int, default=300, help="steps before the time limit")
     parser.add_argument("--image-height", type=int, help="default: the checkpoint's, or 96 for an expert")
     parser.add_argument("--image-width", type=int, help="default: the checkpoint's, or 128 for an expert")

@@ -339,16 +339,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = _HelpFormatter
     parser.epilog = KEYMAP
     parser.add_argument("--out", type=Path, required=True, help="folder of raw episodes")
-    parser.add_argument("--device", choices=("keyboard", "gamepad"), default="keyboard")
+    parser.add_argument(
+        "--device", choices=("keyboard", "gamepad"), default="keyboard", help="input device (see the key map)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="episode i uses seed + i (seeds on disk skipped)")
     parser.add_argument("--episodes", type=int, default=0, help="stop after this many saved (0: until quit)")
     parser.add_argument("--preset", default="default", help="field preset (default, paper)")
-    parser.add_argument("--direction", choices=("left", "right", "random"), default="left")
-    parser.add_argument("--rows-to-skip", type=int, choices=(0, 1, 2, 3), default=1)
-    parser.add_argument("--initial-condition", choices=("in_row", "row_end", "random"), default="in_row")
-    parser.add_argument("--init-noise-scale", type=float, default=1.0)
-    parser.add_argument("--image-height", type=int, default=96)
-    parser.add_argument("--image-width", type=int, default=128)
+    parser.add_argument("--direction", choices=("left", "right", "random"), default="left", help="turn side")
+    parser.add_argument("--rows-to-skip", type=int, choices=(0, 1, 2, 3), default=1, help="rows to skip")
+    parser.add_argument(
+        "--initial-condition", choices=("in_row", "row_end", "random"), default="in_row", help="start pose"
+    )
+    parser.add_argument("--init-noise-scale", type=float, default=1.0, help="widens the initial pose noise")
+    parser.add_argument("--image-height", type=int, default=96, help="camera image height (pixels)")
+    parser.add_argument("--image-width", type=int, default=128, help="camera image width (pixels)")
     parser.add_argument("--max-speed", type=float, default=0.6, help="largest forward speed command (m/s)")
     parser.add_argument("--max-steps", type=int, default=600, help="step limit per episode (10 per second)")
 
