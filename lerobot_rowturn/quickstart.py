@@ -64,8 +64,9 @@ def _train(out: Path, dataset: Path, steps: int, device: str) -> dict[str, Any]:
 
     run_dir = out / "train"
     shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted run is started again
+    beside = Path(sys.executable).with_name("lerobot-train")  # the venv's, even when it is not on PATH
     command = [
-        shutil.which("lerobot-train") or "lerobot-train",
+        str(beside) if beside.is_file() else shutil.which("lerobot-train") or "lerobot-train",
         f"--config_path={policy_config_path('cpu-tiny')}",
         "--dataset.repo_id=local/rowturn_quickstart",
         f"--dataset.root={dataset}",
