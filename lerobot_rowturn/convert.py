@@ -21,7 +21,6 @@ import shlex
 import shutil
 import time
 import uuid
-import zipfile
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -113,13 +112,6 @@ def features_for(image_shape: Sequence[int]) -> dict[str, dict[str, Any]]:
 
 def _spec(features: dict[str, dict[str, Any]]) -> dict[str, tuple]:
     return {k: (f["dtype"], tuple(f["shape"]), f["names"]) for k, f in features.items()}
-
-
-def _read(path: Path) -> Episode:
-    try:
-        return read_episode(path)
-    except (zipfile.BadZipFile, EOFError) as e:  # read_episode lets a truncated zip through
-        raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
 
 
 def _runs(segment: np.ndarray, drop_crash: bool) -> list[tuple[int, int]]:
@@ -349,7 +341,7 @@ def _scan(
     for raw_dir in raw_dirs:
         for path in list_episodes(Path(raw_dir)):
             try:
-                ep = _read(path)
+                ep = read_episode(path)
                 meta = ep.meta
                 if "task_string" not in meta:
                     raise EpisodeError(path, "meta.json", "has no 'task_string'")

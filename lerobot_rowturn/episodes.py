@@ -188,7 +188,7 @@ def read_episode(path: Path) -> Episode:
             steps = {k: npz[k] for k in npz.files}
     except FileNotFoundError as e:
         raise EpisodeError(path, "steps.npz", "is missing") from e
-    except (OSError, ValueError, zipfile.BadZipFile) as e:
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as e:
         raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
     n = meta["num_frames"]
     for key, (_, shape) in STEP_FIELDS.items():

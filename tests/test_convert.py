@@ -11,7 +11,6 @@ import json
 import os
 import shutil
 import subprocess
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -224,12 +223,11 @@ def test_bad_input(case: str, raw: dict[str, Path], tmp_path: Path) -> None:
     assert _open(root).meta.total_episodes == 1
 
 
-def test_truncated_npz_is_a_zip_error_for_read_episode(raw: dict[str, Path], tmp_path: Path) -> None:
-    """Documents why convert wraps read_episode: a truncated steps.npz escapes it as BadZipFile."""
+def test_truncated_npz_is_an_episode_error(raw: dict[str, Path], tmp_path: Path) -> None:
     ep = tmp_path / "ep"
     shutil.copytree(list_episodes(raw["mpc"])[0], ep)
     _truncate(ep, raw)
-    with pytest.raises(zipfile.BadZipFile):
+    with pytest.raises(EpisodeError, match="steps.npz"):
         read_episode(ep)
 
 

@@ -14,7 +14,11 @@ def test_quickstart_runs_every_stage_and_reuses_them(tmp_path, capsys):
     assert summary["episodes"] == 1 and 0.0 <= summary["policy_success_rate"] <= 1.0
     assert summary["dataset_episodes"] >= 2 and summary["mpc_demo_success_rate"] == 1.0
     report = (out / "REPORT.md").read_text()
-    assert "Row-turn evaluation" in report and "lerobot-train --config_path=" in report
+    assert (
+        "CornRowTurn-v0: policy" in report
+        and "CornRowTurn-v0: expert mpc" in report
+        and "lerobot-train --config_path=" in report
+    )
     for path in ("dataset/README.md", "eval_policy/birdseye.png", "eval_mpc/metrics.json", "rollout.mp4"):
         assert (out / path).is_file(), path
     stamp = (out / "stages" / "train.json").stat().st_mtime
