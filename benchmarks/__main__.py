@@ -8,7 +8,12 @@ import platform
 import sys
 import time
 
-BENCHMARKS = ("bench_env", "bench_mpc", "bench_convert", "bench_eval")
+BENCHMARKS: dict[str, list[str] | None] = {  # module -> its argv (None: a main() without arguments)
+    "bench_env": None,
+    "bench_mpc": ["--episodes", "4", "--collect", "10"],
+    "bench_convert": [],
+    "bench_eval": [],
+}
 
 
 def main(names: list[str]) -> dict:
@@ -19,7 +24,9 @@ def main(names: list[str]) -> dict:
     for name in names or BENCHMARKS:
         print(f"== {name}", flush=True)
         start = time.perf_counter()
-        figures[name] = importlib.import_module(f"benchmarks.{name}").main()
+        argv = BENCHMARKS[name]
+        module = importlib.import_module(f"benchmarks.{name}")
+        figures[name] = module.main() if argv is None else module.main(argv)
         print(f"   ({time.perf_counter() - start:.0f} s)", flush=True)
     print(json.dumps(figures))
     return figures
