@@ -12,6 +12,7 @@ ends the session: finished episodes stay, the one in progress is dropped.
 from __future__ import annotations
 
 import argparse
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -358,6 +359,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    # SDL's accelerated window surface takes a GL context of its own on X11, which then clashes with the
+    # env's EGL renderer (EGL_BAD_ACCESS); a plain software surface is all the window needs.
+    os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
     import pygame
 
     from lerobot_rowturn.env import INITIAL_CONDITIONS, CornRowTurnEnv
