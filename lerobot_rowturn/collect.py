@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn import synthetic_operator
+from lerobot_rowturn.episodes import remove_stale_temporaries
 from lerobot_rowturn.recording import Controller, episode_id
 
 
@@ -174,6 +175,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         args.max_steps = 400 if args.expert == "synthetic-teleop" else 300
     args.command_line = " ".join(["rowturn", *sys.argv[1:]]) if sys.argv[0].endswith("rowturn") else None
     out = Path(args.out)
+    if out.is_dir():
+        remove_stale_temporaries(out)
     seeds = [args.seed + k for k in range(args.episodes)]
     done = {s: out / episode_id(expert.source, s) for s in seeds}
     done = {s: p for s, p in done.items() if (p / "meta.json").is_file()}

@@ -45,6 +45,7 @@ STEP_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
 }
 SEGMENTS = {"normal": 0, "perturbation": 1, "crash": 2, "recovery": 3}
 SOURCES = ("mpc", "teleop", "teleop_synthetic")
+TMP_PREFIX = ".tmp-"
 
 
 class EpisodeError(ValueError):
@@ -85,7 +86,7 @@ class EpisodeWriter:
         if self.final.exists():
             raise FileExistsError(f"episode {self.final} already exists")
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.tmp = self.out_dir / f".tmp-{episode_id}-{uuid.uuid4().hex[:8]}"
+        self.tmp = self.out_dir / f"{TMP_PREFIX}{episode_id}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self.tmp.mkdir()
         self.meta = {**meta, "version": FORMAT_VERSION, "episode_id": episode_id, "fps": fps}
         self.meta.update(cameras=list(CAMERAS), image_shape=[*image_shape, 3])
@@ -203,6 +204,30 @@ def read_episode(path: Path) -> Episode:
         if not (path / f"{cam}.mp4").is_file():
             raise EpisodeError(path, cam, f"camera stream {cam}.mp4 is missing")
     return Episode(path=path, meta=meta, steps=steps)
+
+
+def remove_stale_temporaries(root: Path) -> int:
+    """Delete the temporary folders of writers whose process is gone (a killed run); returns how many."""
+    removed = 0
+    for tmp in Path(root).glob(f"{TMP_PREFIX}*"):
+        if not _alive(int(tmp.name.rsplit("-", 2)[-2])):
+            shutil.rmtree(tmp, ignore_errors=True)
+            removed += 1
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a killed, not yet reaped zombie does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+    except OSError:  # no /proc: ask the kernel
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
 
 
 def list_episodes(root: Path) -> list[Path]:

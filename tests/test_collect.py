@@ -1,5 +1,10 @@
 import argparse
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -112,3 +117,44 @@ def test_synthetic_teleop_collection_reports_crash_rates(tmp_path):
     meta = read_episode(list_episodes(tmp_path)[0]).meta
     assert meta["source"] == "teleop_synthetic"
     assert meta["collection"]["expert"] == "synthetic-teleop" and meta["collection"]["crash_rate"] == 1.0
+
+
+def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
+    out = tmp_path / "raw"
+    argv = [
+        sys.executable,
+        "-m",
+        "lerobot_rowturn.cli",
+        "collect",
+        "--out",
+        str(out),
+        "--seed",
+        "70",
+        "--episodes",
+        "4",
+        "--workers",
+        "2",
+        "--max-steps",
+        "40",
+        *OPTIONS,
+    ]
+    proc = subprocess.Popen(
+        argv, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    deadline = time.time() + 240
+    while time.time() < deadline and not list(out.glob("mpc-*")):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the parent and both workers, mid-episode
+    proc.wait()
+    finished = list_episodes(out)
+    assert finished, "no episode finished before the kill"
+    for path in finished:
+        read_episode(path)  # every folder that looks finished is whole
+    summary = collect.run(
+        _args(out, "--seed", "70", "--episodes", "4", "--workers", "2", "--max-steps", "40")
+    )
+    assert summary["episodes"] == 4 and summary["skipped"] >= len(finished)
+    assert sorted(p.name for p in out.iterdir()) == [p.name for p in list_episodes(out)], (
+        "temporary folders left"
+    )
+    assert len(list_episodes(out)) == 4
