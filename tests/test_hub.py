@@ -109,6 +109,19 @@ def _push(root: str, repo_id: str, **kwargs: Any) -> dict:
         return {"error": str(err), "type": type(err).__name__}
 
 
+def _cli_push(root: str, repo_id: str) -> dict:
+    """``rowturn push`` as a user runs it: its exit code and its one line of JSON."""
+    import contextlib
+    import io
+
+    from lerobot_rowturn.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["push", "--root", root, "--repo-id", repo_id, "--tags", "quickstart"])
+    return {"code": code, "summary": json.loads(out.getvalue().strip().splitlines()[-1])}
+
+
 def _refs(repo_id: str) -> dict:
     from huggingface_hub import HfApi
 
@@ -148,7 +161,14 @@ def _set_token(token: str) -> dict:
     return {}
 
 
-STEPS = {"build": _build, "push": _push, "refs": _refs, "download": _download, "set_token": _set_token}
+STEPS = {
+    "build": _build,
+    "push": _push,
+    "cli_push": _cli_push,
+    "refs": _refs,
+    "download": _download,
+    "set_token": _set_token,
+}
 
 
 def _child(job_file: str) -> None:
@@ -416,3 +436,19 @@ def test_server_checks_uploads_and_auth(hub_server) -> None:
 
 if __name__ == "__main__":
     _child(sys.argv[1])
+
+
+def test_rowturn_push_command(hub_server, tmp_path: Path) -> None:
+    root = str(tmp_path / "ds")
+    _, pushed, refs = run_child(
+        hub_server,
+        tmp_path,
+        [
+            ("build", {"root": root}),
+            ("cli_push", {"root": root, "repo_id": "org/cli"}),
+            ("refs", {"repo_id": "org/cli"}),
+        ],
+    )
+    assert pushed["code"] == 0 and pushed["summary"]["repo_id"] == "org/cli"
+    assert pushed["summary"]["url"].startswith(hub_server.endpoint)
+    assert refs["tags"]["v3.0"] == refs["branches"]["main"]
