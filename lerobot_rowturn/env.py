@@ -202,7 +202,6 @@ class CornRowTurnEnv(gym.Env):
         self._last_xy = self.data.qpos[:2].copy()
         self._trajectory = [self.pose]
         status = self.rules.reset(*self.pose[:2])
-        self._status = status
         return self._observation(), self._info(status, in_contact=False)
 
     def step(self, action):
@@ -223,7 +222,6 @@ class CornRowTurnEnv(gym.Env):
         self._last_xy = pose[:2].copy()
         self._trajectory.append(pose)
         status = self.rules.update(*pose)
-        self._status = status
         terminated = status.success or status.failure is not None
         reward = 1.0 if status.success else 0.0
         return self._observation(), reward, terminated, False, self._info(status, in_contact, command)
