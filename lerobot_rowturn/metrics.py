@@ -27,7 +27,7 @@ import numpy as np
 
 from lerobot_rowturn.field import Field, FieldConfig, Plants
 from lerobot_rowturn.planner import ellipse_path
-from lerobot_rowturn.task import WRONG_LANE_DEPTH, Phase, RowTurnRules, Task
+from lerobot_rowturn.task import WRONG_LANE_DEPTH, Phase, RowTurnRules, Task, wrap_angle
 
 Z95 = 1.959963984540054
 SEGMENTS = ("start_row", "turn", "target_row")
@@ -58,10 +58,6 @@ def replay_phases(trajectory: np.ndarray, field: Field, task: Task) -> np.ndarra
 
 
 # -- one episode --------------------------------------------------------------------------------------
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def _errors(xte: np.ndarray, heading: np.ndarray) -> dict[str, float | None]:
@@ -107,10 +103,10 @@ def episode_metrics(
     path = ellipse_path(field, task, float(traj[0, 0])).xy
     turn_xte, turn_path_heading = distance_to_path(xy[in_turn], path) if in_turn.any() else ([], 0.0)
     segments = {
-        "start_row": _errors(xy[in_start, 1] - field.lane_y[task.start_lane], _wrap(yaw[in_start])),
-        "turn": _errors(np.asarray(turn_xte), _wrap(yaw[in_turn] - turn_path_heading)),
+        "start_row": _errors(xy[in_start, 1] - field.lane_y[task.start_lane], wrap_angle(yaw[in_start])),
+        "turn": _errors(np.asarray(turn_xte), wrap_angle(yaw[in_turn] - turn_path_heading)),
         "target_row": _errors(
-            xy[in_target, 1] - field.lane_y[task.target_lane], _wrap(yaw[in_target] - np.pi)
+            xy[in_target, 1] - field.lane_y[task.target_lane], wrap_angle(yaw[in_target] - np.pi)
         ),
     }
     out: dict[str, Any] = {

@@ -34,6 +34,7 @@ from lerobot_rowturn.env import OMEGA_MAX, TRACK, CornRowTurnEnv
 from lerobot_rowturn.identify import WHEEL_SPEED_LIMIT
 from lerobot_rowturn.planner import DEFAULT_KIND, Path, min_turn_radius, plan_turn
 from lerobot_rowturn.recording import Decision
+from lerobot_rowturn.task import wrap_angle
 
 MU = 0.962
 """Identified forward-speed gain (`identify.identify()`: 8 grounds x 20 commands, RMS residual 0.025 m/s)."""
@@ -176,8 +177,7 @@ class PathTracker:
             [np.interp(s, p.s, p.xy[:, 0]), np.interp(s, p.s, p.xy[:, 1]), np.interp(s, p.s, p.heading)]
         )
         body = _to_body(world, pose)
-        body[:, 2] = (body[:, 2] + np.pi) % (2 * np.pi) - np.pi
-        body[:, 2] = body[0, 2] + np.concatenate([[0.0], np.cumsum(np.diff(world[:, 2]))])
+        body[:, 2] = wrap_angle(body[0, 2]) + np.concatenate([[0.0], np.cumsum(np.diff(world[:, 2]))])
         return body, np.array(speeds)
 
     def solve(self, pose: np.ndarray) -> SolveResult:

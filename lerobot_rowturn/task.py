@@ -87,8 +87,9 @@ def valid_start_lanes(num_lanes: int, direction: str, rows_to_skip: int) -> list
     return [j for j in range(num_lanes) if 0 <= j + (offset if direction == "left" else -offset) < num_lanes]
 
 
-def wrap_angle(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
+def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) wrapped into [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)
