@@ -234,16 +234,14 @@ def _shard(
     items: list[_Item],
     skip_bad: bool,
     command: str,
-) -> _Written | dict[str, str]:
-    """Worker: write ``items`` as a dataset of their own at ``root``; an EpisodeError comes back as a dict."""
+) -> _Written:
+    """Worker: write ``items`` as a dataset of their own at ``root``."""
     queue = max(b - a for it in items for a, b in it.runs) + 1
     ds = create_dataset(root, repo_id, fps, features, encoder, queue)
     ok = False
     try:
         out = _write(ds, items, skip_bad, command)
         ok = True
-    except EpisodeError as e:  # EpisodeError does not survive pickling
-        return _bad(e)
     finally:
         _finish(ds, ok)
     return out
@@ -285,8 +283,6 @@ def _convert_parallel(
         for future, shard in zip(futures, shards, strict=True):
             results.append(future.result())
             bar.update(sum(b - a for it in shard for a, b in it.runs))
-    if errors := [r for r in results if isinstance(r, dict)]:
-        raise EpisodeError(Path(errors[0]["episode"]), errors[0]["field"], errors[0]["problem"])
     done = [(r, res) for r, res in zip(roots, results, strict=True) if res.rows]
     sources = ([existing] if existing else []) + [r for r, _ in done]
     aggregate_datasets([repo_id] * len(sources), repo_id, roots=sources, aggr_root=new)

@@ -55,6 +55,9 @@ class EpisodeError(ValueError):
         super().__init__(f"episode {path}: {field}: {problem}")
         self.path, self.field, self.problem = path, field, problem
 
+    def __reduce__(self):  # so that it crosses process boundaries (parallel conversion) intact
+        return type(self), (self.path, self.field, self.problem)
+
 
 @dataclass
 class Episode:
