@@ -92,10 +92,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """`CornRowTurnEnv` keywords from the stage options shared by ``collect`` and ``teleop``."""
     return {
         "preset": args.preset,
         "direction": ("left", "right") if args.direction == "random" else args.direction,
-        "rows_to_skip": tuple(args.rows_to_skip),
+        "rows_to_skip": args.rows_to_skip,
         "initial_condition": ("in_row", "row_end")
         if args.initial_condition == "random"
         else args.initial_condition,

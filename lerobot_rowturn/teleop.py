@@ -364,19 +364,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
     import pygame
 
-    from lerobot_rowturn.env import INITIAL_CONDITIONS, CornRowTurnEnv
+    from lerobot_rowturn.collect import env_kwargs
+    from lerobot_rowturn.env import CornRowTurnEnv
 
-    env = CornRowTurnEnv(
-        args.preset,
-        direction=("left", "right") if args.direction == "random" else args.direction,
-        rows_to_skip=args.rows_to_skip,
-        initial_condition=INITIAL_CONDITIONS
-        if args.initial_condition == "random"
-        else args.initial_condition,
-        init_noise_scale=args.init_noise_scale,
-        image_height=args.image_height,
-        image_width=args.image_width,
-    )
+    env = CornRowTurnEnv(**env_kwargs(args))
     pygame.init()
     try:
         if args.device == "gamepad":
