@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -119,6 +120,18 @@ def test_synthetic_teleop_collection_reports_crash_rates(tmp_path):
     assert meta["collection"]["expert"] == "synthetic-teleop" and meta["collection"]["crash_rate"] == 1.0
 
 
+def _group_alive(pgid: int) -> bool:
+    """Whether any process of group ``pgid`` still runs (zombies do not count)."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            return True
+    return False
+
+
 def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
     out = tmp_path / "raw"
     argv = [
@@ -146,6 +159,8 @@ def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)  # the parent and both workers, mid-episode
     proc.wait()
+    while time.time() < deadline and _group_alive(proc.pid):  # SIGKILL lands asynchronously
+        time.sleep(0.1)
     finished = list_episodes(out)
     assert finished, "no episode finished before the kill"
     for path in finished:
