@@ -188,7 +188,11 @@ class PathTracker:
             lam_x, lam_g = np.zeros(len(self.bounds["lbx"])), np.zeros(len(self.bounds["lbg"]))
         else:
             world_x, u, lam_x, lam_g = self._warm
-            x0 = np.concatenate([_to_body(world_x, pose).ravel(), u])
+            guess = _to_body(world_x, pose)
+            # The pose's yaw is wrapped to [-pi, pi]: when it crosses +-pi the previous solution's headings
+            # come back 2 pi away from the constrained X_0 = 0, and IPOPT answers with an omega spike.
+            guess[:, 2] += wrap_angle(guess[0, 2]) - guess[0, 2]
+            x0 = np.concatenate([guess.ravel(), u])
         start = time.perf_counter()
         sol = self.solver(
             x0=x0,
