@@ -58,6 +58,10 @@ def _int_choices(text: str) -> tuple[int, ...]:
         ) from e
 
 
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--expert", choices=sorted(EXPERTS), default="mpc", help="demonstration source")
     parser.add_argument("--episodes", type=int, default=10, help="number of episodes")
@@ -84,6 +88,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--image-height", type=int, default=96, help="camera image height (pixels)")
     parser.add_argument("--image-width", type=int, default=128, help="camera image width (pixels)")
     parser.add_argument(
+        "--state-features",
+        type=_names,
+        default=("velocity",),
+        help="what the observation's state holds, comma-separated from velocity,heading,displacement,goal "
+        "(velocity alone is the paper's [v, omega]; see CornRowTurnEnv.STATE_FEATURES)",
+    )
+    parser.add_argument(
         "--max-steps",
         type=int,
         default=None,
@@ -103,6 +114,7 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "init_noise_scale": args.init_noise_scale,
         "image_height": args.image_height,
         "image_width": args.image_width,
+        "state_features": args.state_features,
     }
 
 

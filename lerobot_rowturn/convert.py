@@ -32,12 +32,14 @@ import numpy as np
 
 from lerobot_rowturn.episodes import (
     CAMERAS,
+    PAPER_STATE_NAMES,
     SEGMENTS,
     SOURCES,
     Episode,
     EpisodeError,
     list_episodes,
     read_episode,
+    state_names,
 )
 
 SIDECAR = "meta/rowturn_episodes.jsonl"
@@ -96,14 +98,16 @@ class _Written:
     frames: int = 0
 
 
-def features_for(image_shape: Sequence[int]) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature spec for images of ``image_shape`` (H, W, 3)."""
+def features_for(
+    image_shape: Sequence[int], state: Sequence[str] = PAPER_STATE_NAMES
+) -> dict[str, dict[str, Any]]:
+    """The LeRobot feature spec for images of ``image_shape`` (H, W, 3) and a state named ``state``."""
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
         f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
         for cam in CAMERAS
     }
-    feats["observation.state"] = {"dtype": "float32", "shape": (2,), "names": VW}
+    feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
     feats["action"] = {"dtype": "float32", "shape": (2,), "names": VW}
     for name, dtype, size, names, _ in EXTRAS.values():
         feats[name] = {"dtype": dtype, "shape": (size,), "names": names}
@@ -325,14 +329,16 @@ def _scan(
     raw_dirs: Sequence[Path | str],
     fps: int | None,
     shape: tuple[int, ...] | None,
+    state: tuple[str, ...] | None,
     only_success: bool,
     drop_crash: bool,
     sources: Sequence[str] | None,
     skip_bad: bool,
-) -> tuple[_Scan, int, tuple[int, ...]]:
+) -> tuple[_Scan, int, tuple[int, ...], tuple[str, ...]]:
     """Read and check every raw episode's metadata and steps (cheap; videos are decoded while writing).
 
-    ``fps`` and ``shape`` are the dataset's, or None to take them from the first good episode."""
+    ``fps``, ``shape`` and the ``state`` names are the dataset's, or None to take them from the first
+    good episode."""
     scan = _Scan()
     for raw_dir in raw_dirs:
         for path in list_episodes(Path(raw_dir)):
@@ -348,6 +354,10 @@ def _scan(
                     got = tuple(meta["image_shape"])
                     problem = f"is {got}, but the dataset's images are {shape} (one dataset, one image size)"
                     raise EpisodeError(path, "image_shape", problem)
+                state = state or tuple(state_names(meta))
+                if tuple(state_names(meta)) != state:
+                    problem = f"is {state_names(meta)}, but the dataset's state is {list(state)}"
+                    raise EpisodeError(path, "state_names", problem)
             except EpisodeError as e:
                 if not skip_bad:
                     raise
@@ -368,7 +378,7 @@ def _scan(
     if not scan.items:
         dirs = [str(d) for d in raw_dirs]
         raise ValueError(f"nothing to convert in {dirs}: filtered {scan.filtered}, bad {len(scan.bad)}")
-    return scan, fps, shape
+    return scan, fps, shape, state
 
 
 def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, Any, list[dict[str, Any]]]:
@@ -382,7 +392,8 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
     info = json.loads(info_path.read_text())
     front = info["features"].get("observation.images.front", {})
     theirs = {k: v for k, v in _spec(info["features"]).items() if k not in DEFAULT_FEATURES}
-    if not front or theirs != _spec(features_for(front["shape"])):
+    state = info["features"].get("observation.state", {}).get("names") or PAPER_STATE_NAMES
+    if not front or theirs != _spec(features_for(front["shape"], state)):
         raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
     encoder = RGBEncoderConfig.from_video_info(front.get("info"))
     for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
@@ -445,17 +456,20 @@ def convert(
     append = mode == "append" and root.exists()
     start = time.perf_counter()
 
-    fps = shape = None
+    fps = shape = state = None
     old_rows: list[dict[str, Any]] = []
     if append:
         info, encoder, old_rows = _existing(root, vcodec, crf)
         fps, shape = info["fps"], tuple(info["features"]["observation.images.front"]["shape"])
+        state = tuple(info["features"]["observation.state"]["names"])
     else:
         encoder = encoder_config(vcodec or "h264", crf)
-    scan, fps, shape = _scan(raw_dirs, fps, shape, only_success, crash_segments == "drop", sources, skip_bad)
+    scan, fps, shape, state = _scan(
+        raw_dirs, fps, shape, state, only_success, crash_segments == "drop", sources, skip_bad
+    )
     items = scan.items
 
-    features = features_for(shape)
+    features = features_for(shape, state)
     total = sum(b - a for it in items for a, b in it.runs)
     queue = max(b - a for it in items for a, b in it.runs) + 1
     work = root.with_name(f".{root.name}.tmp-{uuid.uuid4().hex[:8]}")

@@ -28,6 +28,27 @@ SETTLE_S = 0.2
 CONTACT_GAP_S = 0.5
 """A stalk touched again after this long without contact counts as a new contact."""
 NOISE_BANK = 4
+STATE_FEATURES: dict[str, tuple[str, ...]] = {
+    "velocity": ("v", "omega"),
+    "heading": ("heading",),
+    "displacement": ("dx", "dy"),
+    "goal": ("turn_sign", "rows_to_skip"),
+}
+"""What ``agent_pos`` can hold, in this order, and the names of its entries.
+
+``velocity``: measured body ``[v, omega]`` (m/s, rad/s; wheel odometry with white noise), the paper's
+state. ``heading``: IMU heading (rad) relative to the start row, unwrapped (a left U-turn ends near +pi):
+the true initial heading seen with `HEADING_INIT_NOISE`, then the measured yaw rate integrated with a
+per-episode gyro bias (`GYRO_BIAS`). ``displacement``: wheel-odometry position (m) since reset in the
+start row's frame (x along the rows, y to the left), integrated from the measured speed with a
+per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
+``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip."""
+PAPER_STATE = ("velocity",)
+HEADING_INIT_NOISE = np.deg2rad(1.0)
+GYRO_BIAS = 0.003
+"""Standard deviation (rad/s) of the per-episode gyro bias: about 5 deg of drift over a 30 s episode."""
+ODOMETRY_SCALE_ERROR = 0.03
+"""Standard deviation of the per-episode wheel-odometry scale error (slip, tyre radius)."""
 
 
 def _choices(name: str, value: Any, allowed: Sequence[Any]) -> tuple[Any, ...]:
@@ -37,6 +58,22 @@ def _choices(name: str, value: Any, allowed: Sequence[Any]) -> tuple[Any, ...]:
     if not values or bad:
         raise ValueError(f"{name} must be one of {list(allowed)} or a list of them, got {value!r}")
     return values
+
+
+def _state_features(names: Sequence[str]) -> tuple[str, ...]:
+    """``names`` checked against `STATE_FEATURES` and put in its order."""
+    names = (names,) if isinstance(names, str) else tuple(names)
+    bad = [n for n in names if n not in STATE_FEATURES]
+    if not names or bad:
+        raise ValueError(
+            f"state_features must be a non-empty subset of {list(STATE_FEATURES)}, got {names!r}"
+        )
+    return tuple(f for f in STATE_FEATURES if f in names)
+
+
+def state_names(features: Sequence[str]) -> list[str]:
+    """The names of the ``agent_pos`` entries for ``features``."""
+    return [n for f in _state_features(features) for n in STATE_FEATURES[f]]
 
 
 class CornRowTurnEnv(gym.Env):
@@ -49,12 +86,15 @@ class CornRowTurnEnv(gym.Env):
     Wheels slip, so the real yaw rate is a fraction of ``omega`` (see the README).
 
     ## Observation space
-    ``{"pixels": {"front", "left", "right": uint8 (H, W, 3)}, "agent_pos": float32 (2,)}``, where
-    ``agent_pos`` is the measured ``[v, omega]`` with odometry noise.
+    ``{"pixels": {"front", "left", "right": uint8 (H, W, 3)}, "agent_pos": float32 (n,)}``, where
+    ``agent_pos`` holds the ``state_features`` (`STATE_FEATURES`); the default is the paper's measured
+    ``[v, omega]`` with odometry noise, and ``state_names`` names each entry.
 
     ## Rewards, success and termination
     Reward is 1 on the step that succeeds, else 0. Success: the robot's centre is 2 m inside the target
-    lane, heading along it. Failures: a wrong lane entered, stuck (moved < 0.1 m in 2 s), out of the field.
+    lane, heading along it. Failures: a wrong lane entered; stuck (for 2 s the commanded speed stayed
+    above 0.05 m/s but the robot moved less than 0.1 m: a robot told to stop is idle, not stuck, and the
+    time limit ends an idle episode); out of the field.
     ``terminated`` is true at success and at failure; the time limit is the registration's
     ``max_episode_steps``.
 
@@ -69,8 +109,9 @@ class CornRowTurnEnv(gym.Env):
     ``direction``, ``rows_to_skip``, ``start_lane`` (None: any valid lane) and ``initial_condition``
     (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
     widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
-    ``camera_hfov_deg``; ``camera_noise``; ``render_birdseye``. ``reset(options=...)`` accepts
-    ``direction``, ``rows_to_skip``, ``start_lane`` and ``initial_condition`` for that episode.
+    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``.
+    ``reset(options=...)`` accepts ``direction``, ``rows_to_skip``, ``start_lane`` and
+    ``initial_condition`` for that episode.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -90,6 +131,7 @@ class CornRowTurnEnv(gym.Env):
         camera_hfov_deg: float = 90.0,
         camera_noise: bool = True,
         odometry_noise: tuple[float, float] = (0.01, 0.03),
+        state_features: Sequence[str] = PAPER_STATE,
         render_mode: str | None = None,
         render_birdseye: bool = True,
         **field_params: Any,
@@ -118,13 +160,15 @@ class CornRowTurnEnv(gym.Env):
         self.camera_noise = camera_noise
         self.odometry_noise = np.asarray(odometry_noise, dtype=np.float64)
         self.render_birdseye = render_birdseye
+        self.state_features = _state_features(state_features)
+        self.state_names = state_names(self.state_features)
         self.metadata = {**self.metadata, "render_fps": control_hz}
 
         image = spaces.Box(0, 255, (image_height, image_width, 3), np.uint8)
         self.observation_space = spaces.Dict(
             {
                 "pixels": spaces.Dict({cam: image for cam in CAMERAS}),
-                "agent_pos": spaces.Box(-np.inf, np.inf, (2,), np.float32),
+                "agent_pos": spaces.Box(-np.inf, np.inf, (len(self.state_names),), np.float32),
             }
         )
         self.action_space = spaces.Box(
@@ -201,6 +245,10 @@ class CornRowTurnEnv(gym.Env):
         self._distance = 0.0
         self._last_xy = self.data.qpos[:2].copy()
         self._trajectory = [self.pose]
+        self._heading = yaw + rng.normal(0.0, HEADING_INIT_NOISE)
+        self._gyro_bias = rng.normal(0.0, GYRO_BIAS)
+        self._odometry_scale = 1.0 + rng.normal(0.0, ODOMETRY_SCALE_ERROR)
+        self._odometry_xy = np.zeros(2)
         status = self.rules.reset(*self.pose[:2])
         return self._observation(), self._info(status, in_contact=False)
 
@@ -217,11 +265,12 @@ class CornRowTurnEnv(gym.Env):
         for _ in range(self._substeps):
             mujoco.mj_step(model, data)
             in_contact |= self._update_contacts()
+        self._dead_reckon(model.opt.timestep * self._substeps)
         pose = self.pose
         self._distance += float(np.linalg.norm(pose[:2] - self._last_xy))
         self._last_xy = pose[:2].copy()
         self._trajectory.append(pose)
-        status = self.rules.update(*pose)
+        status = self.rules.update(*pose, command_speed=float(v))
         terminated = status.success or status.failure is not None
         reward = 1.0 if status.success else 0.0
         return self._observation(), reward, terminated, False, self._info(status, in_contact, command)
@@ -364,11 +413,26 @@ class CornRowTurnEnv(gym.Env):
             toned = cv2.LUT(images.reshape(-1, images.shape[2], 3), self._lut).reshape(images.shape)
             noisy = toned.astype(np.int16) + self._noise[int(rng.integers(NOISE_BANK))]
             images = np.clip(noisy, 0, 255).astype(np.uint8)
-        odometry = self.velocity + rng.normal(0.0, 1.0, 2) * self.odometry_noise
+        self._measured = self.velocity + rng.normal(0.0, 1.0, 2) * self.odometry_noise
+        parts = {
+            "velocity": self._measured,
+            "heading": [self._heading],
+            "displacement": self._odometry_xy,
+            "goal": [1.0 if self.task.direction == "left" else -1.0, float(self.task.rows_to_skip)],
+        }
         return {
             "pixels": {cam: images[i] for i, cam in enumerate(CAMERAS)},
-            "agent_pos": odometry.astype(np.float32),
+            "agent_pos": np.concatenate([parts[f] for f in self.state_features]).astype(np.float32),
         }
+
+    def _dead_reckon(self, dt: float) -> None:
+        """Advance the IMU heading and the odometry position by one control step of ``dt`` s."""
+        v, omega = self._measured
+        heading = self._heading + 0.5 * (omega + self._gyro_bias) * dt  # midpoint of the step
+        self._odometry_xy = self._odometry_xy + self._odometry_scale * v * dt * np.array(
+            [np.cos(heading), np.sin(heading)]
+        )
+        self._heading += (omega + self._gyro_bias) * dt
 
     def _info(self, status, in_contact: bool, command: np.ndarray | None = None) -> dict[str, Any]:
         termination = "success" if status.success else (status.failure or "")

@@ -29,11 +29,13 @@ import numpy as np
 
 FORMAT_VERSION = 1
 CAMERAS = ("front", "left", "right")
+PAPER_STATE_NAMES = ("v", "omega")
+"""The paper's state, the measured body velocity; the env's ``state_features`` can add more."""
 STEP_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
     "timestamp": ("float64", ()),  # s since reset
     "action": ("float32", (2,)),  # the source's intended command [v, omega]
     "command": ("float32", (2,)),  # what was executed (differs under perturbation)
-    "state": ("float32", (2,)),  # measured [v, omega] (odometry, the observation's agent_pos)
+    "state": ("float32", (2,)),  # the observation's agent_pos; its width is len(meta["state_names"])
     "velocity": ("float32", (2,)),  # true body [v, omega]
     "pose": ("float32", (3,)),  # privileged [x, y, yaw]
     "phase": ("int8", ()),  # lerobot_rowturn.task.Phase
@@ -196,6 +198,8 @@ def read_episode(path: Path) -> Episode:
         raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
     n = meta["num_frames"]
     for key, (_, shape) in STEP_FIELDS.items():
+        if key == "state":
+            shape = (len(state_names(meta)),)
         if key not in steps:
             raise EpisodeError(path, key, "is missing from steps.npz")
         a = steps[key]
@@ -207,6 +211,11 @@ def read_episode(path: Path) -> Episode:
         if not (path / f"{cam}.mp4").is_file():
             raise EpisodeError(path, cam, f"camera stream {cam}.mp4 is missing")
     return Episode(path=path, meta=meta, steps=steps)
+
+
+def state_names(meta: dict[str, Any]) -> list[str]:
+    """The names of the entries of an episode's ``state`` (older episodes: ``[v, omega]``)."""
+    return list(meta.get("state_names", PAPER_STATE_NAMES))
 
 
 def remove_stale_temporaries(root: Path) -> int:

@@ -54,6 +54,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episode-length", type=int, default=300, help="steps before the time limit")
     parser.add_argument("--image-height", type=int, help="default: the checkpoint's, or 96 for an expert")
     parser.add_argument("--image-width", type=int, help="default: the checkpoint's, or 128 for an expert")
+    parser.add_argument(
+        "--state-features",
+        type=lambda text: [v.strip() for v in text.split(",") if v.strip()],
+        help="what observation.state holds (default: the checkpoint's training env, else velocity)",
+    )
     parser.add_argument("--batch-size", type=int, default=2, help="lerobot-eval's parallel envs")
     parser.add_argument("--device", default="cpu", help="policy device (cpu, cuda)")
     parser.add_argument(
@@ -61,10 +66,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _env_config(args: argparse.Namespace, height: int, width: int, metrics_path: Path | None) -> Any:
+def _env_config(
+    args: argparse.Namespace, height: int, width: int, metrics_path: Path | None, state: list[str]
+) -> Any:
     from lerobot_rowturn.lerobot_config import CornRowTurnEnvConfig
 
     return CornRowTurnEnvConfig(
+        state_features=state,
         episode_length=args.episode_length,
         preset=args.preset,
         direction=args.direction,
@@ -85,6 +93,15 @@ def _checkpoint_image_size(policy_path: Path) -> tuple[int, int]:
     return int(shapes[0][1]), int(shapes[0][2])
 
 
+def _checkpoint_state_features(policy_path: Path) -> list[str]:
+    """The ``state_features`` of the env the checkpoint was trained with (the paper's if it names none)."""
+    from lerobot_rowturn.env import PAPER_STATE
+
+    train = policy_path / "train_config.json"
+    env = json.loads(train.read_text()).get("env") or {} if train.is_file() else {}
+    return list(env.get("state_features") or PAPER_STATE)
+
+
 def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     """Run ``lerobot-eval`` on the checkpoint and return its episodes' metrics."""
     from lerobot_rowturn.metrics import read_jsonl
@@ -92,7 +109,10 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     if not (args.policy_path / "config.json").is_file():
         raise FileNotFoundError(f"no LeRobot checkpoint at {args.policy_path} (config.json missing)")
     height, width = _checkpoint_image_size(args.policy_path)
-    cfg = _env_config(args, args.image_height or height, args.image_width or width, out / EPISODES_FILE)
+    state = args.state_features or _checkpoint_state_features(args.policy_path)
+    cfg = _env_config(
+        args, args.image_height or height, args.image_width or width, out / EPISODES_FILE, state
+    )
     env_flags = {
         "episode_length": cfg.episode_length,
         "preset": cfg.preset,
@@ -102,6 +122,7 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         "init_noise_scale": cfg.init_noise_scale,
         "image_height": cfg.image_height,
         "image_width": cfg.image_width,
+        "state_features": "[" + ",".join(cfg.state_features) + "]",
         "metrics_path": cfg.metrics_path,
     }
     command = [
@@ -138,7 +159,10 @@ def run_expert(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     defaults = argparse.ArgumentParser()
     collect.add_arguments(defaults)
     expert_args = defaults.parse_args(["--out", str(out), "--preset", args.preset])
-    cfg = _env_config(args, args.image_height or 96, args.image_width or 128, None)
+    from lerobot_rowturn.env import PAPER_STATE
+
+    state = args.state_features or list(PAPER_STATE)
+    cfg = _env_config(args, args.image_height or 96, args.image_width or 128, None, state)
     kwargs = {**cfg.gym_kwargs, "render_mode": None}
     env = gym.make(cfg.gym_id, disable_env_checker=True, **kwargs)
     env = EpisodeMetricsLogger(env, out / EPISODES_FILE, run_id=uuid.uuid4().hex[:12])

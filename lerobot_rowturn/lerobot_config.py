@@ -19,11 +19,12 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_rowturn import ENV_ID, MAX_EPISODE_STEPS
+from lerobot_rowturn.env import PAPER_STATE, state_names
 from lerobot_rowturn.metrics import EpisodeMetricsLogger
 from lerobot_rowturn.world import CAMERAS
 
 BOTH = "both"
-POLICY_CONFIGS = ("cpu-tiny", "paper")
+POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "paper")
 
 
 def policy_config_path(name: str) -> Path:
@@ -49,7 +50,8 @@ def _make_env(gym_id: str, kwargs: dict[str, Any], metrics_path: str | None, run
 @dataclass
 class CornRowTurnEnvConfig(EnvConfig):
     """CornRowTurn-v0 for LeRobot: three cameras ``observation.images.{front,left,right}`` and
-    ``observation.state`` (measured ``[v, omega]``); action ``[v, omega]``.
+    ``observation.state`` (the ``state_features``, by default the measured ``[v, omega]``); action
+    ``[v, omega]``.
 
     ``direction`` and ``initial_condition`` take one value or ``both`` (drawn per episode).
     """
@@ -66,6 +68,8 @@ class CornRowTurnEnvConfig(EnvConfig):
     image_height: int = 96
     image_width: int = 128
     camera_hfov_deg: float = 90.0
+    state_features: list[str] = field(default_factory=lambda: list(PAPER_STATE))
+    """What ``observation.state`` holds (`env.STATE_FEATURES`); the paper's is ``[velocity]``."""
     render_mode: str | None = "rgb_array"
     metrics_path: str | None = None
     """Append one JSON line of row-skip metrics per finished episode here (None: off)."""
@@ -77,7 +81,9 @@ class CornRowTurnEnvConfig(EnvConfig):
         image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3))
         self.features = {
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(2,)),
-            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(2,)),
+            "agent_pos": PolicyFeature(
+                type=FeatureType.STATE, shape=(len(state_names(self.state_features)),)
+            ),
             **{f"observation.images.{cam}": image for cam in CAMERAS},
         }
         self.features_map = {
@@ -110,6 +116,7 @@ class CornRowTurnEnvConfig(EnvConfig):
             "image_height": self.image_height,
             "image_width": self.image_width,
             "camera_hfov_deg": self.camera_hfov_deg,
+            "state_features": tuple(self.state_features),
             "render_mode": self.render_mode,
             "max_episode_steps": self.episode_length,
         }

@@ -54,6 +54,7 @@ def episode_meta(env: CornRowTurnEnv, source: str, seed: int | None) -> dict[str
         "initial_pose": env.initial_pose.tolist(),
         "control_hz": round(1.0 / env.control_dt),
         "camera_hfov_deg": env.camera_hfov_deg,
+        "state_names": list(env.state_names),
     }
 
 

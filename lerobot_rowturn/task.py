@@ -23,6 +23,10 @@ WRONG_LANE_DEPTH = 0.5
 """How far (m) inside another lane counts as having entered it."""
 STUCK_WINDOW_S = 2.0
 STUCK_DISTANCE = 0.1
+STUCK_COMMAND = 0.05
+"""Stuck: for `STUCK_WINDOW_S` the commanded speed |v| stayed above this (m/s), yet the robot moved
+less than `STUCK_DISTANCE` m. A robot that is not asked to move is idle, not stuck (the time limit ends
+an idle episode)."""
 FIELD_MARGIN = 1.0
 """How far (m) beyond the outer rows or behind the row starts the robot may go."""
 
@@ -111,6 +115,7 @@ class RowTurnRules:
         task.validate(field.num_lanes)
         self.field, self.task = field, task
         self._history: deque[np.ndarray] = deque(maxlen=round(STUCK_WINDOW_S / control_dt) + 1)
+        self._asked: deque[bool] = deque(maxlen=self._history.maxlen - 1)
         self.phase = Phase.START_ROW
 
     def lane_at(self, x: float, y: float, depth: float = 0.0) -> int:
@@ -123,13 +128,17 @@ class RowTurnRules:
 
     def reset(self, x: float, y: float) -> Status:
         self._history.clear()
+        self._asked.clear()
         self._history.append(np.array([x, y]))
         self.phase = Phase.START_ROW
         return Status(self.phase, self.lane_at(x, y), False, None)
 
-    def update(self, x: float, y: float, yaw: float) -> Status:
+    def update(self, x: float, y: float, yaw: float, command_speed: float | None = None) -> Status:
+        """The verdict after a step that ended at (x, y, yaw); ``command_speed`` is the step's commanded
+        forward speed (m/s), None where unknown (replayed trajectories: then any slow window is stuck)."""
         f, task = self.field, self.task
         self._history.append(np.array([x, y]))
+        self._asked.append(command_speed is None or abs(command_speed) > STUCK_COMMAND)
         lane = self.lane_at(x, y)
         if self.phase == Phase.START_ROW and lane != task.start_lane:
             self.phase = Phase.HEADLAND_TURN
@@ -155,6 +164,7 @@ class RowTurnRules:
                 failure = "out_of_field"
             elif (
                 len(self._history) == self._history.maxlen
+                and all(self._asked)
                 and np.linalg.norm(self._history[-1] - self._history[0]) < STUCK_DISTANCE
             ):
                 failure = "stuck"

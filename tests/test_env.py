@@ -218,3 +218,28 @@ def test_async_vector_env_steps(monkeypatch):
     obs, reward, terminated, truncated, info = envs.step(np.array([[0.3, 0.0], [0.3, 1.0]], np.float32))
     assert obs["agent_pos"].shape == (2, 2) and info["is_success"].shape == (2,)
     envs.close()
+
+
+def test_a_robot_told_to_stop_is_idle_not_stuck():
+    e = CornRowTurnEnv(initial_condition="in_row", init_noise_scale=0.0, **SMALL)
+    e.reset(seed=7350601)
+    for _ in range(10):  # drive, then let go: the robot coasts to a stop and waits
+        e.step(np.array([0.5, 0.0], np.float32))
+    for _ in range(60):
+        _, _, terminated, _, info = e.step(np.array([0.0, 0.0], np.float32))
+        assert not terminated, info["termination"]
+    e.close()
+
+
+def test_a_robot_asked_to_move_that_does_not_is_stuck_even_after_a_pause():
+    e = CornRowTurnEnv(cross_row_prob=1.0, initial_condition="row_end", init_noise_scale=0.0, **SMALL)
+    e.reset(seed=5)
+    for _ in range(30):  # idle first: not stuck
+        _, _, terminated, _, _ = e.step(np.array([0.0, 0.0], np.float32))
+        assert not terminated
+    for _ in range(200):  # then straight into the cross row at the headland: wheels turn, the robot stays
+        _, _, terminated, _, info = e.step(np.array([0.6, 0.0], np.float32))
+        if terminated:
+            break
+    assert terminated and info["termination"] == "stuck"
+    e.close()

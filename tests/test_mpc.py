@@ -70,3 +70,54 @@ def test_stops_with_a_reason_when_the_solver_fails_or_the_path_is_lost(monkeypat
     assert outcome["termination"] == "solver_failed:Infeasible_Problem_Detected"
     assert outcome["steps"] == mpc.MAX_FAILURES - 1
     env.close()
+
+
+def one_step_spikes(omega: np.ndarray) -> np.ndarray:
+    """How far each interior command sits from the mean of its two neighbours (rad/s)."""
+    return np.abs(omega[1:-1] - 0.5 * (omega[:-2] + omega[2:]))
+
+
+def test_a_kinematic_turn_across_pi_holds_no_one_step_spike():
+    """The pose's yaw wraps from +pi to -pi in the target row of a left turn; the commands must not jump."""
+    field = generate_field(make_field_config("default"), np.random.default_rng(0))
+    for direction in ("left", "right"):
+        path = plan_turn(field, Task(3, direction, 1), 2.0)
+        tracker = PathTracker(path)
+        pose, omegas, crossed = np.array([2.0, field.lane_y[3], 0.0]), [], False
+        while tracker.index < len(path) - 2 and len(omegas) < 300:
+            v, omega = tracker.solve(pose).command
+            omegas.append(omega)
+            pose = pose + 0.1 * np.array([MU * v * np.cos(pose[2]), MU * v * np.sin(pose[2]), NU * omega])
+            wrapped = np.arctan2(np.sin(pose[2]), np.cos(pose[2]))
+            crossed |= np.sign(wrapped) != np.sign(pose[2])
+            pose[2] = wrapped  # as the env reports it
+        assert crossed, "the turn never crossed +-pi: the test would not exercise the wrap"
+        assert one_step_spikes(np.array(omegas)).max() < 1.0, direction
+
+
+@pytest.mark.slow
+def test_no_mpc_episode_holds_a_one_step_yaw_rate_spike():
+    """Many seeds, both directions and both initial conditions, in the env (the bug gave ~3 rad/s)."""
+    env = CornRowTurnEnv(
+        image_height=16,
+        image_width=16,
+        direction=("left", "right"),
+        rows_to_skip=(1, 2),
+        render_birdseye=False,
+    )
+    seen = set()
+    for seed in range(7340101, 7340117):
+        controller = MPCController()
+        obs, info = env.reset(seed=seed)
+        controller.reset(env)
+        seen.add((env.task.direction, env.initial_condition))
+        omegas = []
+        while (decision := controller.act(obs, info)) is not None:
+            omegas.append(decision.action[1])
+            obs, _, terminated, _, info = env.step(decision.action)
+            if terminated:
+                break
+        assert info["is_success"], seed
+        assert one_step_spikes(np.array(omegas)).max() < 1.0, seed
+    assert len(seen) == 4, seen
+    env.close()
