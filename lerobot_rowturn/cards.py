@@ -1,22 +1,96 @@
-"""The dataset card (``README.md``) of a converted dataset, filled from its data with a Jinja2 template."""
+"""The dataset card (``README.md``) of a converted dataset, filled from its data with a Jinja2 template.
+
+Robot, sensor and model figures are read from the sources that define them (the robot's MJCF, the
+constants of `lerobot_rowturn.env` and `lerobot_rowturn.mpc`) without importing those modules, so that
+writing a card never loads the simulator.
+"""
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import json
+import math
+import xml.etree.ElementTree as ET
 from collections import Counter
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import jinja2
 
-from lerobot_rowturn import env
 from lerobot_rowturn.convert import EXTRAS, MAIN_FEATURES, SIDECAR
 from lerobot_rowturn.datasets_cards import CARDS_DIR
-from lerobot_rowturn.episodes import CAMERAS
+from lerobot_rowturn.envs import ROBOT_XML
 
 TEMPLATE = CARDS_DIR / "cornrowturn.md"
 TAGS = ["LeRobot", "rowturn", "agriculture", "under-canopy", "row-turning", "mujoco", "simulation"]
 _DOCS = {name: doc for name, _, _, _, doc in EXTRAS.values()}
+
+
+@cache
+def source_values(module: str, cls: str | None = None) -> dict[str, Any]:
+    """The literal values in ``module``'s source, read without importing it: its module-level constants,
+    or with ``cls`` the literal keyword defaults of ``cls.__init__``."""
+    tree = ast.parse(Path(importlib.util.find_spec(module).origin).read_text())
+    if cls is None:
+        pairs = [
+            (node.targets[0] if isinstance(node, ast.Assign) else node.target, node.value)
+            for node in tree.body
+            if isinstance(node, ast.Assign | ast.AnnAssign) and node.value is not None
+        ]
+        pairs = [(target.id, value) for target, value in pairs if isinstance(target, ast.Name)]
+    else:
+        body = next(node.body for node in tree.body if isinstance(node, ast.ClassDef) and node.name == cls)
+        init = next(f for f in body if isinstance(f, ast.FunctionDef) and f.name == "__init__").args
+        pairs = [(a.arg, d) for a, d in zip(init.kwonlyargs, init.kw_defaults, strict=True) if d is not None]
+    values = {}
+    for name, node in pairs:
+        try:
+            values[name] = ast.literal_eval(node)
+        except ValueError:  # not a literal (a call, a name)
+            continue
+    return values
+
+
+def state_docs() -> dict[str, tuple[str, str]]:
+    """Unit and meaning of every ``observation.state`` entry the env can record (`env.STATE_FEATURES`)."""
+    env = source_values("lerobot_rowturn.env")
+    v_std, omega_std = source_values("lerobot_rowturn.env", "CornRowTurnEnv")["odometry_noise"]
+    return {
+        "v": ("m/s", f"measured forward speed: wheel odometry, white noise of std {v_std} m/s"),
+        "omega": ("rad/s", f"measured yaw rate: wheel odometry, white noise of std {omega_std} rad/s"),
+        "heading": (
+            "rad",
+            "IMU heading relative to the start row, unwrapped: the measured yaw rate integrated, with a"
+            f" per-episode gyro bias of std {env['GYRO_BIAS']} rad/s",
+        ),
+        "dx": (
+            "m",
+            "odometry displacement along the start row since reset, from the measured speed and heading"
+            f" with a per-episode scale error of std {100 * env['ODOMETRY_SCALE_ERROR']:g} %",
+        ),
+        "dy": ("m", "the same across the start row, positive to the left"),
+        "turn_sign": ("-", "the task: +1 turn left, -1 turn right"),
+        "rows_to_skip": ("-", "the task: rows to skip"),
+    }
+
+
+def camera_poses() -> list[dict[str, Any]]:
+    """Each camera of the robot's MJCF: its position and viewing direction in the robot frame."""
+    poses = []
+    for cam in ET.parse(ROBOT_XML).getroot().iter("camera"):
+        x, y = (list(map(float, cam.get("xyaxes").split()))[i : i + 3] for i in (0, 3))
+        view = [-(x[1] * y[2] - x[2] * y[1]), -(x[2] * y[0] - x[0] * y[2]), -(x[0] * y[1] - x[1] * y[0])]
+        poses.append(
+            {
+                "name": cam.get("name"),
+                "pos": ", ".join(cam.get("pos").split()),
+                "yaw": round(math.degrees(math.atan2(view[1], view[0]))),
+                "pitch": round(math.degrees(math.asin(view[2] / math.hypot(*view)))),
+            }
+        )
+    return poses
 
 
 def _ranges(seeds: list[int]) -> str:
@@ -85,6 +159,8 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
             {"name": name, "dtype": ft["dtype"], "shape": tuple(ft["shape"]), "names": names, "doc": doc}
         )
     front = info["features"]["observation.images.front"]
+    docs, env, mpc = state_docs(), source_values("lerobot_rowturn.env"), source_values("lerobot_rowturn.mpc")
+    state = [(name, *docs[name]) for name in info["features"]["observation.state"]["names"]]
     return {
         "pretty_name": f"CornRowTurn demonstrations ({repo_id})",
         "tags": TAGS,
@@ -98,18 +174,16 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
         "split_episodes": sum(1 for r in raw if r["part"][1] > 1),
         "presets": presets,
         "robot_type": info.get("robot_type"),
-        "robot": {
-            "wheel_radius": env.WHEEL_RADIUS,
-            "track": env.TRACK,
-            "v_max": env.V_MAX,
-            "omega_max": env.OMEGA_MAX,
-        },
-        "cameras": list(CAMERAS),
+        "robot": {key.lower(): env[key] for key in ("WHEEL_RADIUS", "TRACK", "V_MAX", "OMEGA_MAX")},
+        "cameras": camera_poses(),
         "image_shape": front["shape"],
         "hfov": ", ".join(sorted({f"{r['camera_hfov_deg']:g}" for r in raw if r.get("camera_hfov_deg")}))
         or "-",
         "vcodec": (front.get("info") or {}).get("video.codec", "-"),
         "features": features,
+        "state": state,
+        "odometry_noise": source_values("lerobot_rowturn.env", "CornRowTurnEnv")["odometry_noise"],
+        "gains": {"mu": mpc["MU"], "nu": mpc["NU"]},
         "commands": list(dict.fromkeys(r["converted_by"] for r in rows)),
     }
 

@@ -3,6 +3,7 @@
 Each stage module defines ``add_arguments(parser)`` and ``run(args) -> dict``; a long-running stage's
 dict is its headline figures, printed as one line of JSON at the end so scripts can check a run.
 Stage modules keep heavy imports (torch, lerobot) inside ``run`` so that ``--help`` stays fast.
+FFmpeg's own log (muxer notes, encoder statistics) is kept to errors unless ``--verbose`` is given.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import argparse
 import importlib
 import importlib.util
 import json
+import os
 import sys
 
 STAGES = {
@@ -20,12 +22,16 @@ STAGES = {
     "push": "lerobot_rowturn.push",
     "eval": "lerobot_rowturn.evaluate",
     "quickstart": "lerobot_rowturn.quickstart",
+    "recipe": "lerobot_rowturn.recipe",
 }
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rowturn", description="Corn-field row turning: collect, convert, train-ready data, evaluate."
+    )
+    parser.add_argument(
+        "--verbose", action="store_true", help="show FFmpeg's own log (muxer notes, encoder statistics)"
     )
     sub = parser.add_subparsers(dest="stage", required=True, metavar="STAGE")
     for name, module_name in STAGES.items():
@@ -46,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.verbose:
+        _ffmpeg_log_on()
     try:
         summary = args._run(args)
     except KeyboardInterrupt:
@@ -60,6 +68,17 @@ def main(argv: list[str] | None = None) -> int:
     if summary is not None:
         print(json.dumps(summary, sort_keys=True))
     return 0
+
+
+def _ffmpeg_log_on() -> None:
+    """FFmpeg's default log, here and in the worker processes started from here."""
+    import av
+
+    from lerobot_rowturn.episodes import VERBOSE_ENV
+
+    os.environ[VERBOSE_ENV] = "1"
+    av.logging.restore_default_callback()
+    av.logging.set_libav_level(av.logging.INFO)
 
 
 if __name__ == "__main__":

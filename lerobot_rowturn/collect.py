@@ -1,7 +1,10 @@
 """Collect raw demonstration episodes with an expert controller, in parallel workers.
 
 Episode ``k`` uses seed ``seed + k``; an episode already on disk (same source and seed) is skipped and its
-stored outcome counted. Each worker owns one env, so results do not depend on the number of workers.
+stored outcome counted. One on disk that does not read back whole (`episodes.read_episode`) is moved aside
+to ``.damaged-<episode>`` in ``--out`` (kept, and ignored by ``convert``) and collected again. Each worker
+owns one env, so results do not depend on the number of workers. The options are checked (env, expert)
+before any worker starts.
 Failed episodes are written too (their outcome says so). Add an expert by registering a
 ``factory(seed, args) -> Controller`` in `EXPERTS`.
 """
@@ -9,7 +12,6 @@ Failed episodes are written too (their outcome says so). Add an expert by regist
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import sys
 import time
@@ -23,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn import synthetic_operator
-from lerobot_rowturn.episodes import remove_stale_temporaries
+from lerobot_rowturn.episodes import EpisodeError, read_episode, remove_stale_temporaries
 from lerobot_rowturn.recording import Controller, episode_id
 
 
@@ -67,7 +69,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=10, help="number of episodes")
     parser.add_argument("--workers", type=int, default=2, help="parallel worker processes, one env each")
     parser.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
-    parser.add_argument("--out", type=Path, required=True, help="folder of raw episodes")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="folder of raw episodes; a damaged one there is moved aside to .damaged-<episode> and redone",
+    )
     parser.add_argument("--preset", default="default", help="field preset (default, paper)")
     parser.add_argument(
         "--direction", choices=("left", "right", "random"), default="random", help="turn side"
@@ -87,18 +94,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--planner", choices=("smooth", "ellipse"), default="smooth", help="MPC turn shape")
     parser.add_argument("--image-height", type=int, default=96, help="camera image height (pixels)")
     parser.add_argument("--image-width", type=int, default=128, help="camera image width (pixels)")
+    add_state_features_argument(parser)
+    parser.add_argument(
+        "--max-steps",
+        type=int,
+        default=None,
+        help="step limit (default: 300 for mpc, 400 for synthetic-teleop)",
+    )
+
+
+def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
+    """``--state-features``, shared by ``collect`` and ``teleop``."""
     parser.add_argument(
         "--state-features",
         type=_names,
         default=("velocity",),
         help="what the observation's state holds, comma-separated from velocity,heading,displacement,goal "
         "(velocity alone is the paper's [v, omega]; see CornRowTurnEnv.STATE_FEATURES)",
-    )
-    parser.add_argument(
-        "--max-steps",
-        type=int,
-        default=None,
-        help="step limit (default: 300 for mpc, 400 for synthetic-teleop)",
     )
 
 
@@ -154,8 +166,31 @@ def collection_settings(args: argparse.Namespace) -> dict[str, Any]:
     return settings
 
 
-def _stored_outcome(path: Path) -> dict[str, Any]:
-    meta = json.loads((path / "meta.json").read_text())
+def check_options(args: argparse.Namespace) -> None:
+    """Raise `ValueError` for options that would otherwise fail only inside a worker."""
+    from lerobot_rowturn.env import CornRowTurnEnv
+
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if args.max_steps < 1:
+        raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
+    CornRowTurnEnv(**env_kwargs(args)).close()  # cheap: nothing is built before reset
+    EXPERTS[args.expert].factory(args.seed, args)
+
+
+def _stored_outcome(path: Path) -> dict[str, Any] | None:
+    """The outcome of the finished episode at ``path``; None (after moving it aside) if it is damaged."""
+    try:
+        meta = read_episode(path).meta
+    except EpisodeError as e:
+        aside = path.with_name(f".damaged-{path.name}")
+        n = 1
+        while aside.exists():
+            n += 1
+            aside = path.with_name(f".damaged-{path.name}-{n}")
+        path.rename(aside)
+        print(f"rowturn collect: {e}; moved to {aside} and collecting it again", file=sys.stderr)
+        return None
     return {"seed": meta["seed"], **meta["outcome"]}
 
 
@@ -186,15 +221,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     expert = EXPERTS[args.expert]
     if args.max_steps is None:
         args.max_steps = 400 if args.expert == "synthetic-teleop" else 300
+    check_options(args)
     args.command_line = " ".join(["rowturn", *sys.argv[1:]]) if sys.argv[0].endswith("rowturn") else None
     out = Path(args.out)
     if out.is_dir():
         remove_stale_temporaries(out)
     seeds = [args.seed + k for k in range(args.episodes)]
-    done = {s: out / episode_id(expert.source, s) for s in seeds}
-    done = {s: p for s, p in done.items() if (p / "meta.json").is_file()}
-    todo = [s for s in seeds if s not in done]
-    outcomes = {s: _stored_outcome(p) for s, p in done.items()}
+    on_disk = {s: out / episode_id(expert.source, s) for s in seeds}
+    outcomes = {s: _stored_outcome(p) for s, p in on_disk.items() if p.exists()}
+    outcomes = {s: o for s, o in outcomes.items() if o is not None}
+    todo = [s for s in seeds if s not in outcomes]
     start = time.perf_counter()
     if todo:
         workers = min(args.workers, len(todo))

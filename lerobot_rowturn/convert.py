@@ -7,18 +7,24 @@ the privileged per-frame extras of `EXTRAS` under ``info.*``, which policies ign
 outcome, the raw episode and frame range) goes to ``meta/rowturn_episodes.jsonl``, one line per dataset
 episode, and into the dataset card (``README.md``).
 
-The dataset is built in a hidden sibling of ``root`` and renamed into place at the end, so a failed run
-leaves ``root`` as it was. With ``crash_segments="drop"`` the crash frames are removed and each remaining
-run of frames becomes its own dataset episode, so that no episode has a jump in time.
+The dataset is built in a hidden sibling of ``root`` (named after the writer's pid, so that the next run
+removes what a killed one left) and renamed into place at the end, so a failed run leaves ``root`` as it
+was. Only a dataset this converter wrote is ever replaced. Raw episodes already in the dataset (or named
+twice) are skipped. With ``crash_segments="drop"`` the crash frames are removed and each remaining run of
+frames becomes its own dataset episode, so that no episode has a jump in time.
 """
 
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import os
+import re
+import select
 import shlex
 import shutil
+import threading
 import time
 import uuid
 from collections.abc import Iterable, Sequence
@@ -37,6 +43,7 @@ from lerobot_rowturn.episodes import (
     SOURCES,
     Episode,
     EpisodeError,
+    _alive,
     list_episodes,
     read_episode,
     state_names,
@@ -47,6 +54,10 @@ ROBOT_TYPE = "skid_steer"
 VCODECS = ("h264", "libsvtav1")
 DEFAULT_CRF = {"h264": 23, "libsvtav1": 30}
 """x264's own default for h264 (LeRobot's 30 blurs small images), LeRobot's default for AV1."""
+CRF_RANGE = {"h264": (0, 51), "libsvtav1": (0, 63)}
+"""The CRF values each encoder accepts (libx264 for h264, 8-bit)."""
+DATASET_ENTRIES = {"data", "meta", "videos", "images", "README.md"}
+"""What a converted dataset's folder holds: anything else there is not ours to delete."""
 VIDEO_NAMES = ["height", "width", "channels"]
 VW = ["v", "omega"]
 
@@ -78,7 +89,7 @@ EXTRAS: dict[str, tuple[str, str, int, list[str] | None, str]] = {
 """Per-frame extras taken from the raw ``steps.npz``."""
 MAIN_FEATURES = {
     "observation.images.<camera>": "uint8 RGB 0-255, (H, W, 3)",
-    "observation.state": "m/s, rad/s; measured [v, omega] (wheel odometry with noise, the env's agent_pos)",
+    "observation.state": "the env's agent_pos: measured [v, omega] and more (see Sensors)",
     "action": "m/s, rad/s; the source's intended command [v, omega], what a policy learns",
 }
 
@@ -197,11 +208,18 @@ def _write(ds: Any, items: Iterable[_Item], skip_bad: bool, command: str, bar: A
 
 
 def encoder_config(vcodec: str = "h264", crf: int | None = None) -> Any:
-    """LeRobot's RGB encoder settings for ``vcodec``; ``crf`` defaults to `DEFAULT_CRF`."""
+    """LeRobot's RGB encoder settings for ``vcodec``; ``crf`` defaults to `DEFAULT_CRF`.
+
+    Raises:
+        ValueError: an unknown ``vcodec``, or a ``crf`` outside its `CRF_RANGE`.
+    """
     from lerobot.configs.video import RGBEncoderConfig
 
     if vcodec not in VCODECS:
         raise ValueError(f"vcodec must be one of {list(VCODECS)}, got {vcodec!r}")
+    low, high = CRF_RANGE[vcodec]
+    if crf is not None and not low <= crf <= high:
+        raise ValueError(f"crf for {vcodec} must be in {low}..{high} (lower is better), got {crf}")
     return RGBEncoderConfig(vcodec=vcodec, crf=DEFAULT_CRF[vcodec] if crf is None else crf)
 
 
@@ -251,6 +269,27 @@ def _shard(
     return out
 
 
+def _init_worker(parent: int) -> None:
+    """Worker initializer: exit as soon as the converting process ``parent`` is gone, SIGKILLed too.
+
+    Nothing else would end a worker: it holds the write end of its own call queue, and its parent is the
+    forkserver (which, like the resource tracker, exits once the workers have), so PR_SET_PDEATHSIG
+    would not fire."""
+    threading.Thread(target=_exit_with, args=(parent,), name="exit-with-parent", daemon=True).start()
+
+
+def _exit_with(pid: int) -> None:
+    """Wait for process ``pid`` to exit, then end this process at once."""
+    try:
+        fd = os.pidfd_open(pid)  # readable once the process has exited (Linux >= 5.3)
+    except (AttributeError, OSError):  # no pidfd here, or the process is gone already: poll
+        while _alive(pid):
+            time.sleep(0.5)
+    else:
+        select.select([fd], [], [])
+    os._exit(1)
+
+
 def _split(items: list[_Item], n: int) -> list[list[_Item]]:
     """Contiguous shards of about equal frame counts (order is kept)."""
     sizes = np.cumsum([sum(b - a for a, b in it.runs) for it in items])
@@ -279,7 +318,9 @@ def _convert_parallel(
     # forkserver: workers fork from one clean process that imported LeRobot once (spawn imports it per worker)
     ctx = get_context("forkserver")
     ctx.set_forkserver_preload(["lerobot.datasets.lerobot_dataset", "lerobot_rowturn.convert"])
-    with ProcessPoolExecutor(len(shards), mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        len(shards), mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+    ) as pool:
         futures = [
             pool.submit(_shard, r, repo_id, fps, features, encoder, s, skip_bad, command)
             for r, s in zip(roots, shards, strict=True)
@@ -302,12 +343,45 @@ def _convert_parallel(
     return out
 
 
+def _hidden(root: Path, kind: str) -> Path:
+    """A hidden sibling of ``root`` for this process: ``.ROOT.KIND-PID-RANDOM``."""
+    return root.with_name(f".{root.name}.{kind}-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+
+
+def _remove_stale(root: Path) -> None:
+    """Clean up after killed writers of ``root``: delete their temporaries, and their replaced dataset
+    (``.old-``) too unless it was moved aside and never replaced (``root`` is missing): restore that one."""
+    pattern = re.compile(rf"\.{re.escape(root.name)}\.(tmp|old)-(\d+)-[0-9a-f]{{8}}")
+    for path in sorted(root.parent.glob(f".{glob.escape(root.name)}.*")):
+        if not (match := pattern.fullmatch(path.name)) or _alive(int(match[2])):
+            continue
+        if match[1] == "old" and not root.exists():
+            os.replace(path, root)
+        else:
+            shutil.rmtree(path)
+
+
+def _check_replaceable(root: Path, raw_dirs: Sequence[Path | str], action: str) -> None:
+    """Refuse to ``action`` (overwrite, append to) ``root`` unless replacing it loses nothing: it must be
+    a dataset this converter wrote (`SIDECAR`), hold only `DATASET_ENTRIES`, and none of ``raw_dirs``."""
+    for raw_dir in raw_dirs:
+        if Path(raw_dir).resolve().is_relative_to(root.resolve()):
+            raise ValueError(f"refusing to {action} {root}: it holds the raw episodes in {raw_dir}")
+    if not (root / "meta" / "info.json").is_file() or not (root / SIDECAR).is_file():
+        raise ValueError(
+            f"refusing to {action} {root}: it is not a dataset made by rowturn convert"
+            f" (meta/info.json or {SIDECAR} is missing)"
+        )
+    if others := sorted(p.name for p in root.iterdir() if p.name not in DATASET_ENTRIES):
+        raise ValueError(f"refusing to {action} {root}: it holds {others}, which are not part of a dataset")
+
+
 def _swap(new: Path, root: Path) -> None:
     """Move ``new`` to ``root``, replacing what is there only once ``new`` is in place."""
     if not root.exists():
         os.replace(new, root)
         return
-    old = root.with_name(f".{root.name}.old-{uuid.uuid4().hex[:8]}")
+    old = _hidden(root, "old")
     os.replace(root, old)
     try:
         os.replace(new, root)
@@ -321,8 +395,15 @@ def _swap(new: Path, root: Path) -> None:
 class _Scan:
     items: list[_Item] = field(default_factory=list)
     bad: list[dict[str, str]] = field(default_factory=list)
+    duplicates: list[str] = field(default_factory=list)
     filtered: dict[str, int] = field(default_factory=lambda: {"source": 0, "not_success": 0, "all_crash": 0})
     crash_dropped: int = 0
+
+
+def _identity(meta: dict[str, Any]) -> tuple:
+    """What makes a raw episode (its ``meta.json``) or a sidecar row the same episode: its source and seed,
+    and the task and initial pose, which tell apart equal seeds collected with other settings."""
+    return meta["source"], meta.get("seed"), meta["task_string"], json.dumps(meta.get("initial_pose"))
 
 
 def _scan(
@@ -334,11 +415,13 @@ def _scan(
     drop_crash: bool,
     sources: Sequence[str] | None,
     skip_bad: bool,
+    seen: set[tuple],
 ) -> tuple[_Scan, int, tuple[int, ...], tuple[str, ...]]:
     """Read and check every raw episode's metadata and steps (cheap; videos are decoded while writing).
 
     ``fps``, ``shape`` and the ``state`` names are the dataset's, or None to take them from the first
-    good episode."""
+    good episode. Episodes whose `_identity` is in ``seen`` (those in the dataset) or met before are
+    duplicates."""
     scan = _Scan()
     for raw_dir in raw_dirs:
         for path in list_episodes(Path(raw_dir)):
@@ -363,6 +446,10 @@ def _scan(
                     raise
                 scan.bad.append(_bad(e))
                 continue
+            if (key := _identity(meta)) in seen:
+                scan.duplicates.append(str(path))
+                continue
+            seen.add(key)
             if sources is not None and meta["source"] not in sources:
                 scan.filtered["source"] += 1
                 continue
@@ -377,19 +464,20 @@ def _scan(
             scan.items.append(_Item(ep, runs))
     if not scan.items:
         dirs = [str(d) for d in raw_dirs]
-        raise ValueError(f"nothing to convert in {dirs}: filtered {scan.filtered}, bad {len(scan.bad)}")
+        raise ValueError(
+            f"nothing to convert in {dirs}: {len(scan.duplicates)} duplicates (already in the dataset or"
+            f" named twice), filtered {scan.filtered}, bad {len(scan.bad)}"
+        )
     return scan, fps, shape, state
 
 
 def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, Any, list[dict[str, Any]]]:
-    """The dataset at ``root`` to append to: its info, its encoder settings and its sidecar rows."""
+    """The dataset at ``root`` to append to (checked by `_check_replaceable`): its info, its encoder
+    settings and its sidecar rows."""
     from lerobot.configs.video import RGBEncoderConfig
     from lerobot.utils.constants import DEFAULT_FEATURES
 
-    info_path = root / "meta" / "info.json"
-    if not info_path.is_file():
-        raise ValueError(f"cannot append: {root} holds no LeRobot dataset (meta/info.json is missing)")
-    info = json.loads(info_path.read_text())
+    info = json.loads((root / "meta" / "info.json").read_text())
     front = info["features"].get("observation.images.front", {})
     theirs = {k: v for k, v in _spec(info["features"]).items() if k not in DEFAULT_FEATURES}
     state = info["features"].get("observation.state", {}).get("names") or PAPER_STATE_NAMES
@@ -400,7 +488,7 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
         if asked is not None and asked != have:
             raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
     sidecar = root / SIDECAR
-    rows = [json.loads(line) for line in sidecar.read_text().splitlines()] if sidecar.is_file() else []
+    rows = [json.loads(line) for line in sidecar.read_text().splitlines()]
     if len(rows) != info["total_episodes"]:
         raise ValueError(
             f"cannot append: {sidecar} has {len(rows)} lines for {info['total_episodes']} episodes"
@@ -430,14 +518,17 @@ def convert(
 
     ``mode`` is what to do with an existing ``root``: refuse (``create``), replace it (``overwrite``) or
     add episodes to it (``append``: features, fps and video settings must match; ``vcodec`` and ``crf``
-    default to the dataset's). A new dataset defaults to h264. ``workers > 1`` writes shards in forkserver
-    processes and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
-    ``if __name__ == "__main__":`` guard). Returns the run's summary.
+    default to the dataset's; raw episodes already in it are skipped as duplicates). Only a dataset this
+    converter wrote, holding none of ``raw_dirs``, is replaced or appended to. A new dataset defaults to
+    h264. ``workers > 1`` writes shards in forkserver processes (which exit with this one, even when it
+    is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
+    ``if __name__ == "__main__":`` guard). Returns the run's summary, which lists skipped ``duplicates``.
 
     Raises:
         EpisodeError: a raw episode is bad (unless ``skip_bad``); ``root`` is left untouched.
         FileExistsError: ``root`` exists and ``mode`` is ``create``.
-        ValueError: bad options, an incompatible dataset to append to, or nothing to convert.
+        ValueError: bad options, a ``root`` that is not ours to replace, an incompatible dataset to append
+            to, or nothing to convert.
     """
     from tqdm import tqdm
 
@@ -449,10 +540,14 @@ def convert(
         raise ValueError(f"workers must be >= 1, got {workers}")
     root = Path(root).absolute()
     command = command or f"lerobot_rowturn.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
+    if root.parent.is_dir():
+        _remove_stale(root)
     if root.exists() and mode == "create":
         raise FileExistsError(
             f"{root} already exists; pass --overwrite to replace it or --append to extend it"
         )
+    if root.exists():
+        _check_replaceable(root, raw_dirs, "overwrite" if mode == "overwrite" else "append to")
     append = mode == "append" and root.exists()
     start = time.perf_counter()
 
@@ -464,15 +559,16 @@ def convert(
         state = tuple(info["features"]["observation.state"]["names"])
     else:
         encoder = encoder_config(vcodec or "h264", crf)
+    seen = {_identity(row) for row in old_rows}
     scan, fps, shape, state = _scan(
-        raw_dirs, fps, shape, state, only_success, crash_segments == "drop", sources, skip_bad
+        raw_dirs, fps, shape, state, only_success, crash_segments == "drop", sources, skip_bad, seen
     )
     items = scan.items
 
     features = features_for(shape, state)
     total = sum(b - a for it in items for a, b in it.runs)
     queue = max(b - a for it in items for a, b in it.runs) + 1
-    work = root.with_name(f".{root.name}.tmp-{uuid.uuid4().hex[:8]}")
+    work = _hidden(root, "tmp")
     work.mkdir(parents=True)
     new = work / "dataset"
     try:
@@ -529,6 +625,7 @@ def convert(
         "total_episodes": len(old_rows) + len(out.rows),
         "per_source": per_source,
         "skipped": scan.bad + out.bad,
+        "duplicates": scan.duplicates,
         "filtered": scan.filtered,
         "crash_frames_dropped": scan.crash_dropped,
         "mode": "append" if append else mode,

@@ -60,6 +60,20 @@ def _choices(name: str, value: Any, allowed: Sequence[Any]) -> tuple[Any, ...]:
     return values
 
 
+def _start_lanes(value: Any, num_lanes: int) -> tuple[int, ...] | None:
+    """None (any lane the task allows) or the start lanes to draw from, each one of the field's lanes."""
+    if value is None:
+        return None
+    values = tuple(value) if isinstance(value, list | tuple) else (value,)
+    bad = [v for v in values if isinstance(v, bool) or v not in range(num_lanes)]
+    if not values or bad:
+        raise ValueError(
+            f"start_lane must be a lane 0..{num_lanes - 1} (the {num_lanes} gaps between the field's "
+            f"{num_lanes + 1} rows), a list of them or None, got {value!r}"
+        )
+    return tuple(int(v) for v in values)
+
+
 def _state_features(names: Sequence[str]) -> tuple[str, ...]:
     """``names`` checked against `STATE_FEATURES` and put in its order."""
     names = (names,) if isinstance(names, str) else tuple(names)
@@ -82,7 +96,8 @@ class CornRowTurnEnv(gym.Env):
     ## Action space
     ``Box([-1, -6], [1, 6], float32)``: commanded body twist ``[v (m/s), omega (rad/s)]``, sent at the control
     rate to four wheel-velocity actuators as skid-steer wheel speeds ``(v -+ omega * 0.135) / 0.09``.
-    Out-of-range values are clipped; NaN, inf or a wrong shape raise ``ValueError`` and change nothing.
+    Out-of-range values are clipped; NaN, inf, complex or non-numeric values or a wrong shape raise
+    ``ValueError`` and change nothing.
     Wheels slip, so the real yaw rate is a fraction of ``omega`` (see the README).
 
     ## Observation space
@@ -141,7 +156,7 @@ class CornRowTurnEnv(gym.Env):
         self._directions = _choices("direction", direction, ("left", "right"))
         self._skips = _choices("rows_to_skip", rows_to_skip, (0, 1, 2, 3))
         self._inits = _choices("initial_condition", initial_condition, INITIAL_CONDITIONS)
-        self._start_lane = start_lane
+        self._start_lanes = _start_lanes(start_lane, self.field_config.num_rows - 1)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not 1 <= control_hz <= 50:
@@ -208,15 +223,19 @@ class CornRowTurnEnv(gym.Env):
         init = inits[int(rng.integers(len(inits)))]
 
         field = generate_field(self.field_config, rng)
-        start_lane = options.get("start_lane", self._start_lane)
-        if start_lane is None:
+        lanes = (
+            _start_lanes(options["start_lane"], field.num_lanes)
+            if "start_lane" in options
+            else self._start_lanes
+        )
+        if lanes is None:
             lanes = valid_start_lanes(field.num_lanes, direction, skip)
             if not lanes:
                 raise ValueError(
                     f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes"
                 )
-            start_lane = lanes[int(rng.integers(len(lanes)))]
-        task = Task(int(start_lane), direction, skip)
+        start_lane = lanes[int(rng.integers(len(lanes)))]
+        task = Task(start_lane, direction, skip)
         self.rules = RowTurnRules(field, task, self.control_dt)  # validates the task against the field
         self.task, self.task_description = task, task.describe()
         self.initial_condition = init
@@ -347,11 +366,13 @@ class CornRowTurnEnv(gym.Env):
 
     def _validated(self, action) -> np.ndarray:
         try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as e:
-            raise ValueError(
-                f"action must be a numeric array of shape (2,) [v, omega], got {action!r}"
-            ) from e
+            a = np.asarray(action)
+            real = a.dtype.kind in "iuf"  # complex would lose its imaginary part; bool and str are no speeds
+        except ValueError:  # ragged nested lists
+            real = False
+        if not real:
+            raise ValueError(f"action must be a real numeric array of shape (2,) [v, omega], got {action!r}")
+        a = a.astype(np.float64)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) [v, omega], got shape {a.shape}")
         if not np.all(np.isfinite(a)):

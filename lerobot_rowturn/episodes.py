@@ -48,6 +48,13 @@ STEP_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
 SEGMENTS = {"normal": 0, "perturbation": 1, "crash": 2, "recovery": 3}
 SOURCES = ("mpc", "teleop", "teleop_synthetic")
 TMP_PREFIX = ".tmp-"
+VERBOSE_ENV = "ROWTURN_VERBOSE"
+"""Set (as ``rowturn --verbose`` does) to keep FFmpeg's own log, in worker processes too."""
+
+# LeRobot's video code hands FFmpeg's log back to FFmpeg's default callback, which prints dozens of lines
+# per video (muxer notes, libx264 statistics); keep it to errors in every process that imports this.
+if not os.environ.get(VERBOSE_ENV):
+    av.logging.set_libav_level(av.logging.ERROR)
 
 
 class EpisodeError(ValueError):

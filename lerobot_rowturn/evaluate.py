@@ -27,6 +27,11 @@ def _expert_names() -> list[str]:
     return sorted(EXPERTS)
 
 
+def _random_alias(text: str) -> str:
+    """``both`` (the older name, and the LeRobot env config's) means ``random``: drawn per episode."""
+    return "random" if text == "both" else text
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group(required=True)
     who.add_argument("--policy.path", dest="policy_path", type=Path, help="a LeRobot pretrained_model folder")
@@ -39,16 +44,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--preset", default="default", help="field preset (default, paper)")
     parser.add_argument(
         "--direction",
-        choices=("left", "right", "both"),
+        type=_random_alias,
+        choices=("left", "right", "random"),
         default="left",
-        help="turn side (both: drawn per episode)",
+        help="turn side (random: drawn per episode; both is an alias)",
     )
     parser.add_argument("--rows-to-skip", type=int, choices=(0, 1, 2, 3), default=1, help="rows to skip")
     parser.add_argument(
         "--initial-condition",
-        choices=("in_row", "row_end", "both"),
-        default="both",
-        help="start pose (both: drawn per episode)",
+        type=_random_alias,
+        choices=("in_row", "row_end", "random"),
+        default="random",
+        help="start pose (random: drawn per episode; both is an alias)",
     )
     parser.add_argument("--init-noise-scale", type=float, default=1.0, help="widens the initial pose noise")
     parser.add_argument("--episode-length", type=int, default=300, help="steps before the time limit")
@@ -69,15 +76,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _env_config(
     args: argparse.Namespace, height: int, width: int, metrics_path: Path | None, state: list[str]
 ) -> Any:
-    from lerobot_rowturn.lerobot_config import CornRowTurnEnvConfig
+    from lerobot_rowturn.lerobot_config import BOTH, CornRowTurnEnvConfig
 
     return CornRowTurnEnvConfig(
         state_features=state,
         episode_length=args.episode_length,
         preset=args.preset,
-        direction=args.direction,
+        direction=BOTH if args.direction == "random" else args.direction,
         rows_to_skip=args.rows_to_skip,
-        initial_condition=args.initial_condition,
+        initial_condition=BOTH if args.initial_condition == "random" else args.initial_condition,
         init_noise_scale=args.init_noise_scale,
         image_height=height,
         image_width=width,

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import re
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
-from unittest import mock
 
 import httpx
 from huggingface_hub import DatasetCard, HfApi, get_token
-from huggingface_hub.errors import HfHubHTTPError
-from lerobot.datasets import lerobot_dataset
-from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from huggingface_hub.errors import HfHubHTTPError, RevisionNotFoundError
+from lerobot.datasets import create_lerobot_dataset_card
+from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION, LeRobotDatasetMetadata
 
 __all__ = ["HubPushError", "push_dataset"]
 
@@ -21,33 +19,18 @@ class HubPushError(RuntimeError):
     """A dataset push failed; the message names the HTTP status and the server's reason, tokens redacted."""
 
 
-class _EndpointValidatedCard(DatasetCard):
-    """A dataset card validated by the configured endpoint only.
-
-    ``RepoCard.validate`` (run by ``DatasetCard.push_to_hub``) posts to a hard-coded ``https://huggingface.co``
-    URL in huggingface_hub < 2.7, which breaks pushes to any other ``HF_ENDPOINT``. The README commit that
-    follows is validated by ``create_commit`` against the configured endpoint, so skipping it loses nothing.
-    """
-
-    def validate(self, repo_type: str | None = None) -> None:
-        """Leave validation to the commit (see the class docstring)."""
-
-
-def _card_factory(root: Path) -> Callable[..., DatasetCard]:
-    """Stand-in for ``create_lerobot_dataset_card``: the dataset's own ``README.md`` if it has one."""
-    generate = lerobot_dataset.create_lerobot_dataset_card
-
-    def make_card(tags: list[str] | None = None, **kwargs: Any) -> DatasetCard:
-        readme = root / "README.md"
-        if not readme.is_file():
-            return _EndpointValidatedCard(str(generate(tags=tags, **kwargs)))
-        card = _EndpointValidatedCard.load(readme)
-        current = list(card.data.tags or [])
-        if missing := [tag for tag in ["LeRobot", *(tags or [])] if tag not in current]:
-            card.data.tags = current + missing
-        return card
-
-    return make_card
+def _card(root: Path, repo_id: str, info: dict, tags: list[str] | None) -> DatasetCard:
+    """The dataset's own ``README.md`` with ``LeRobot`` and ``tags`` added to its tags, or else LeRobot's."""
+    readme = root / "README.md"
+    if not readme.is_file():
+        return create_lerobot_dataset_card(
+            tags=tags, dataset_info=info, license="apache-2.0", repo_id=repo_id
+        )
+    card = DatasetCard.load(readme)
+    current = list(card.data.tags or [])
+    if missing := [tag for tag in ["LeRobot", *(tags or [])] if tag not in current]:
+        card.data.tags = current + missing
+    return card
 
 
 def _redact(text: str) -> str:
@@ -77,13 +60,15 @@ def push_dataset(
 ) -> str:
     """Push the LeRobot dataset at ``root`` to the dataset repo ``repo_id`` and return the repo URL.
 
-    Runs ``LeRobotDataset.push_to_hub``: creates the repo if needed (``private`` only applies on creation),
-    uploads the dataset (to ``branch`` if given, created from the default branch), then the dataset card,
-    and moves the ``v3.0`` version tag last (to ``branch`` if given: ``LeRobotDataset(repo_id)`` follows
-    it), so the tag only ever points at a complete upload and a failed push can simply be retried.
-    A ``README.md`` at ``root`` is pushed as the card (with ``LeRobot`` and ``tags`` added to its tags)
-    instead of LeRobot's generated one. The endpoint and credentials are huggingface_hub's own
-    (``HF_ENDPOINT``; ``HF_TOKEN`` or the stored login).
+    The steps of ``LeRobotDataset.push_to_hub``, with our card: create the repo if needed (``private`` only
+    applies on creation), upload the dataset but ``images/`` (to ``branch`` if given, created from the
+    default branch), then the card in the next commit, and move the ``v3.0`` version tag last (to
+    ``branch`` if given: ``LeRobotDataset(repo_id)`` follows it), so the tag only ever points at a complete
+    upload and a failed push can simply be retried. The card is the ``README.md`` at ``root`` (with
+    ``LeRobot`` and ``tags`` added to its tags), else LeRobot's generated one. ``push_to_hub`` itself is
+    not used: it always pushes LeRobot's card, validated against https://huggingface.co whatever the
+    endpoint. The endpoint and credentials are huggingface_hub's own (``HF_ENDPOINT``; ``HF_TOKEN`` or
+    the stored login).
 
     Raises:
         FileNotFoundError: if ``root`` holds no LeRobot dataset.
@@ -92,16 +77,31 @@ def push_dataset(
     root = Path(root)
     if not (root / "meta" / "info.json").is_file():
         raise FileNotFoundError(f"No LeRobot dataset at {root} (meta/info.json is missing)")
-    dataset = LeRobotDataset(repo_id, root=root)
-    # An opened dataset's revision is "v3.0"; push_to_hub would start a new branch from that tag, which a
-    # repo does not have before its first push. Branch off the default branch instead.
-    dataset.revision = None
+    info = LeRobotDatasetMetadata(repo_id, root=root).info
+    card, api = _card(root, repo_id, info, tags), HfApi()
     try:
-        with mock.patch.object(lerobot_dataset, "create_lerobot_dataset_card", _card_factory(root)):
-            dataset.push_to_hub(branch=branch, tags=tags, private=private)
+        api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
+        if branch:
+            api.create_branch(repo_id, branch=branch, repo_type="dataset", exist_ok=True)
+        api.upload_folder(
+            repo_id=repo_id,
+            folder_path=root,
+            repo_type="dataset",
+            revision=branch,
+            ignore_patterns=["images/", "README.md"],
+        )
+        api.upload_file(
+            path_or_fileobj=str(card).encode(),
+            path_in_repo="README.md",
+            repo_id=repo_id,
+            repo_type="dataset",
+            revision=branch,
+            commit_message="Upload the dataset card",
+        )
+        with contextlib.suppress(RevisionNotFoundError):
+            api.delete_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
+        api.create_tag(repo_id, tag=CODEBASE_VERSION, revision=branch, repo_type="dataset")
     except (httpx.HTTPError, OSError, ValueError) as err:
         # Chaining is dropped on purpose: the original exception's text is not redacted.
-        raise HubPushError(
-            _redact(f"Pushing {repo_id} to {HfApi().endpoint} failed: {_describe(err)}")
-        ) from None
-    return f"{HfApi().endpoint}/datasets/{repo_id}"
+        raise HubPushError(_redact(f"Pushing {repo_id} to {api.endpoint} failed: {_describe(err)}")) from None
+    return f"{api.endpoint}/datasets/{repo_id}"

@@ -1,4 +1,4 @@
-"""Push a converted LeRobotDataset (with its card) to a Hugging Face hub.
+"""Push a converted LeRobotDataset (with its own card, README.md) to a Hugging Face hub.
 
 The hub is ``HF_ENDPOINT`` (default huggingface.co); the token comes from ``HF_TOKEN`` or the stored
 login and is never printed. A failed push says why and can simply be run again.
@@ -21,8 +21,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     from lerobot_rowturn.hub import push_dataset
 
-    if not (args.root / "meta" / "info.json").is_file():
-        raise FileNotFoundError(f"{args.root} is not a LeRobotDataset (no meta/info.json)")
     tags = [t for t in args.tags.split(",") if t]
     url = push_dataset(args.root, args.repo_id, private=args.private, branch=args.branch, tags=tags or None)
     return {"repo_id": args.repo_id, "url": url, "branch": args.branch or "main", "private": args.private}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -59,14 +60,12 @@ def _rowturn(stage: str, argv: list[str]) -> dict[str, Any]:
     return args._run(args)
 
 
-def _train(out: Path, dataset: Path, steps: int, device: str) -> dict[str, Any]:
+def train_command(out: Path, dataset: Path, steps: int, device: str) -> list[str]:
+    """The stock ``lerobot-train`` command line (program first) that trains the cpu-tiny policy."""
     from lerobot_rowturn.lerobot_config import policy_config_path
 
-    run_dir = out / "train"
-    shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted run is started again
-    beside = Path(sys.executable).with_name("lerobot-train")  # the venv's, even when it is not on PATH
-    command = [
-        str(beside) if beside.is_file() else shutil.which("lerobot-train") or "lerobot-train",
+    return [
+        "lerobot-train",
         f"--config_path={policy_config_path('cpu-tiny')}",
         "--dataset.repo_id=local/rowturn_quickstart",
         f"--dataset.root={dataset}",
@@ -75,15 +74,23 @@ def _train(out: Path, dataset: Path, steps: int, device: str) -> dict[str, Any]:
         f"--steps={steps}",
         f"--save_freq={steps}",
         "--env_eval_freq=0",
-        f"--output_dir={run_dir}",
+        f"--output_dir={out / 'train'}",
     ]
+
+
+def _train(out: Path, dataset: Path, steps: int, device: str) -> dict[str, Any]:
+    run_dir = out / "train"
+    shutil.rmtree(run_dir, ignore_errors=True)  # an interrupted run is started again
+    command = train_command(out, dataset, steps, device)
+    beside = Path(sys.executable).with_name(command[0])  # the venv's, even when it is not on PATH
+    program = str(beside) if beside.is_file() else shutil.which(command[0]) or command[0]
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     with open(out / "train.log", "w") as log:
-        result = subprocess.run(command, env=env, stdout=log, stderr=subprocess.STDOUT)
+        result = subprocess.run([program, *command[1:]], env=env, stdout=log, stderr=subprocess.STDOUT)
     if result.returncode:
         raise RuntimeError(f"lerobot-train failed (exit {result.returncode}); see {out / 'train.log'}")
     checkpoint = run_dir / "checkpoints" / "last" / "pretrained_model"
-    return {"checkpoint": str(checkpoint), "steps": steps, "command": " ".join(command[1:])}
+    return {"checkpoint": str(checkpoint), "steps": steps, "command": shlex.join(command)}
 
 
 def _first_video(root: Path) -> Path | None:
@@ -174,7 +181,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         argv = ["--expert", expert, "--episodes", str(n), "--seed", str(seed), "--out", str(out / folder)]
         return {
             **_rowturn("collect", [*argv, *common]),
-            "command": "rowturn collect " + " ".join(argv + common),
+            "command": shlex.join(["rowturn", "collect", *argv, *common]),
         }
 
     stages["collect_mpc"] = _stage(
@@ -199,14 +206,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     stages["convert"] = _stage(
         out,
         "convert",
-        lambda: {**_rowturn("convert", convert_argv), "command": "rowturn convert " + " ".join(convert_argv)},
+        lambda: {
+            **_rowturn("convert", convert_argv),
+            "command": shlex.join(["rowturn", "convert", *convert_argv]),
+        },
     )
     stages["train"] = _stage(out, "train", lambda: _train(out, dataset, args.train_steps, args.device))
-    eval_common = ["--episodes", str(args.eval_episodes), "--initial-condition", "both", *TASK]
+    eval_common = ["--episodes", str(args.eval_episodes), "--initial-condition", "random", *TASK]
 
     def evaluate(who: list[str], folder: str) -> dict[str, Any]:
         argv = [*who, *eval_common, "--out", str(out / folder), "--demos", str(out / "raw_mpc")]
-        return {**_rowturn("eval", argv), "command": "rowturn eval " + " ".join(argv)}
+        return {**_rowturn("eval", argv), "command": shlex.join(["rowturn", "eval", *argv])}
 
     checkpoint = stages["train"]["checkpoint"]
     stages["eval_policy"] = _stage(

@@ -27,10 +27,17 @@ import numpy as np
 
 from lerobot_rowturn.env import OMEGA_MAX, CornRowTurnEnv
 from lerobot_rowturn.episodes import SEGMENTS, list_episodes
-from lerobot_rowturn.planner import CROSS_ROW_CLEARANCE, plan_turn, smooth_path
+from lerobot_rowturn.planner import (
+    CROSS_ROW_CLEARANCE,
+    ROBOT_HALF_LENGTH,
+    ROBOT_HALF_WIDTH,
+    STALK_RADIUS,
+    plan_turn,
+    smooth_path,
+)
 from lerobot_rowturn.planner import Path as TurnPath
 from lerobot_rowturn.recording import Decision
-from lerobot_rowturn.task import STUCK_WINDOW_S, wrap_angle
+from lerobot_rowturn.task import wrap_angle
 
 SOURCE = "teleop_synthetic"
 Range = tuple[float, float]
@@ -71,30 +78,47 @@ class SyntheticOperatorConfig:
     backout_distance: Range = (0.3, 0.45)
     """How far (m) it reverses before realigning."""
     backout_speed: float = 0.6
+    pause_steps: tuple[int, int] = (2, 4)
+    """Steps (0.1 s each) the operator stops for between two manoeuvres of a crash and recovery."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.crash_rate <= 1.0:
             raise ValueError(f"crash_rate must be in [0, 1], got {self.crash_rate}")
         if min(self.reaction_delay) < 0:
             raise ValueError(f"reaction_delay must be >= 0 steps, got {self.reaction_delay}")
+        if min(self.pause_steps) < MIN_HOLD:
+            raise ValueError(f"pause_steps must be >= {MIN_HOLD} steps, got {self.pause_steps}")
 
 
 VEER = (0.3, 4.0)
 """Speed (m/s) and yaw-rate command (rad/s) while veering into a row."""
 PUSH_SPEED = 0.2
-REALIGN_OMEGA = 3.0
-"""Largest yaw-rate command (rad/s) while realigning: the robot must keep moving (stuck rule)."""
-SKID_LOSS = 0.04
-"""Forward speed (m/s) lost per rad/s of commanded omega, in the stuck guard's motion prediction."""
 VEER_HEADING = np.deg2rad(45.0)
+"""Heading error at which the veer stops turning and goes straight on into the row (latched)."""
 VEER_TIMEOUT_S = 2.0
 BACKOUT_TIMEOUT_S = 2.5
+STRAIGHTEN_OMEGA = 4.0
+"""Largest yaw-rate command (rad/s) while straightening up during the back-out."""
+CLEAR_SPEED = 0.3
+"""Speed (m/s) of the short straight move that frees a stalled robot, away from the stalks at one end."""
+CLEAR_DISTANCE = 0.1
+CLEAR_TIMEOUT_S = 1.5
+ESCAPE_OMEGA = 3.0
+"""Yaw-rate command (rad/s) of a freeing move retried with a turn after a stalled one."""
+REALIGN_OMEGA = 3.0
+"""Largest yaw-rate command (rad/s) while realigning."""
+FREE_STEPS = 2
+"""Consecutive steps clear of the corn before the back-out starts straightening up (contacts flicker)."""
 ALIGNED_HEADING = np.deg2rad(10.0)
 ALIGNED_CROSS = 0.1
-STUCK_GUARD = 0.16
-"""Distance (m) from the position 2 s earlier below which a recovery changes course (stuck rule: 0.1 m)."""
 ALIGNED_S = 0.3
 """How long (s) the robot must stay aligned before a recovery counts as done."""
+STALL_S = 1.0
+STALL_DISTANCE = 0.07
+"""Stalled: moved less than this (m) over the last `STALL_S` of one manoeuvre. Anything creeping slower is
+caught within 1 s, well before the env's stuck rule (commanded to move for 2 s, moved < 0.1 m)."""
+MIN_HOLD = 2
+"""Fewest steps any manoeuvre (mode) lasts, so no command is a one-frame glitch between two others."""
 
 
 class SyntheticOperator:
@@ -117,25 +141,27 @@ class SyntheticOperator:
         limit = field.far_x - CROSS_ROW_CLEARANCE - base.radius
         turn_x = min(turn_x + rng.uniform(*cfg.turn_offset), max(limit, turn_x))
         self.path = smooth_path(field, task, float(env.pose[0]), base.radius, turn_x)
+        self.plants = field.plants.xy
         self.index = 0
-        self.history: deque[np.ndarray] = deque(maxlen=round(STUCK_WINDOW_S / self.dt) + 1)
+        self.stall_steps = round(STALL_S / self.dt)
+        self.trail: deque[np.ndarray] = deque(maxlen=self.stall_steps + 1)
         lo, hi = cfg.reaction_delay
         self.seen: deque[np.ndarray] = deque(maxlen=int(rng.integers(lo, hi + 1)) + 1)
         self.cruise = rng.uniform(*cfg.cruise_speed)
         self.gain = rng.uniform(*cfg.overcorrection)
         self.noise, self.wander, self.wander_phase = 0.0, 0.0, rng.uniform(0, 2 * np.pi)
-        self.t = 0.0
+        self.t, self.step = 0.0, -1
         self.start_lane_end = field.lane_end_x(task.start_lane)
         self.target_lane_end = field.lane_end_x(task.target_lane)
         self.target_lane = task.target_lane
-        self.mode = "normal"
+        self._enter("normal")
         self.crash_at: tuple[str, float] | None = None
         if rng.uniform() < cfg.crash_rate:
             room = self.start_lane_end - float(env.pose[0])
             where = "start_row" if room > 2.2 and rng.uniform() < cfg.start_row_share else "target_row"
             at = rng.uniform(0.3, room - 1.6) if where == "start_row" else rng.uniform(0.2, 0.4)
             self.crash_at = (where, at)
-        self.crashes = self.recoveries = 0
+        self.crashes = self.recoveries = self.retries = 0
         self.stop_reason = None
 
     # -- the driver -----------------------------------------------------------------------------------
@@ -143,14 +169,20 @@ class SyntheticOperator:
     def act(self, obs: dict[str, Any], info: dict[str, Any]) -> Decision:
         pose = np.asarray(info["pose"], dtype=np.float64)
         self.seen.append(pose)
-        self.history.append(pose[:2])
+        self.trail.append(pose[:2])
         self.t += self.dt
+        self.step += 1
         self._update_noise()
-        if self.mode == "normal" and self._crash_due(pose, info):
-            self.mode, self.mode_t = "veer", 0.0
-            self.veer_sign = float(self.rng.choice([-1.0, 1.0]))
-            self.crash_at = None
-            self.crashes += 1
+        if self.mode == "normal" and self._held():
+            if self._crash_due(pose, info):
+                self._enter("veer")
+                self.veer_sign = float(self.rng.choice([-1.0, 1.0]))
+                self.veer_turning = True
+                self.crash_at = None
+                self.crashes += 1
+            elif self._stalled():  # an unplanned crash (wedged while tracking): free the robot, realign
+                self.crashes += 1
+                self._pause("clear", "crash")
         if self.mode == "normal":
             return Decision(action=self._track(self.seen[0], self.cruise))
         return self._crash_step(pose, info)
@@ -198,73 +230,136 @@ class SyntheticOperator:
             return info["phase"] == "start_row" and info["distance"] >= at
         return info["lane"] == self.target_lane and self.target_lane_end - pose[0] >= at
 
+    # -- crash and recovery ---------------------------------------------------------------------------
+
+    def _enter(self, mode: str) -> None:
+        self.mode, self.mode_t, self.mode_start = mode, 0.0, self.step
+
+    def _held(self) -> bool:
+        """Whether the current manoeuvre has run its `MIN_HOLD` steps and may end."""
+        return self.step - self.mode_start >= MIN_HOLD
+
+    def _stalled(self) -> bool:
+        """Whether the current manoeuvre has run `STALL_S` yet moved less than `STALL_DISTANCE`."""
+        return (
+            self.step - self.mode_start >= self.stall_steps
+            and float(np.linalg.norm(self.trail[-1] - self.trail[0])) < STALL_DISTANCE
+        )
+
+    def _pause(self, then: str, segment: str) -> None:
+        """Stop for a moment (a human between two manoeuvres; a robot told to stop is never `stuck`), then
+        start ``then`` from where the robot stands; a stalled manoeuvre is followed by a freeing move."""
+        self._enter("pause")
+        self.pause_steps = int(self.rng.integers(*self.config.pause_steps, endpoint=True))
+        self.pause_then, self.pause_segment = then, segment
+        self.retries += then == "clear"
+
+    def _start(self, mode: str, pose: np.ndarray) -> None:
+        self._enter(mode)
+        self.from_xy, self.free_steps = pose[:2].copy(), 0
+        if mode == "backout":
+            self.backout_m = self.rng.uniform(*self.config.backout_distance)
+            self.straighten = False
+        elif mode == "clear":
+            # away from the nearer stalks, first straight, then (retried) turning one way, then the other
+            ahead, behind = self._clearance(pose)
+            self.clear_v = CLEAR_SPEED if ahead >= behind else -CLEAR_SPEED
+            _, heading_error, _ = self._errors(pose)
+            side = 1.0 if heading_error >= 0 else -1.0
+            self.clear_omega = (0.0, side, -side)[(self.retries - 1) % 3] * ESCAPE_OMEGA
+        elif mode == "realign":
+            self.aligned_s = 0.0
+
+    def _clearance(self, pose: np.ndarray) -> tuple[float, float]:
+        """Free room (m) ahead of the robot's front and behind its rear, to the nearest stalk in its
+        swept width (the operator sees where it touched the corn)."""
+        rel = self.plants - pose[:2]
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        along, across = rel @ np.array([c, s]), rel @ np.array([-s, c])
+        band = np.abs(across) < ROBOT_HALF_WIDTH + STALK_RADIUS
+        gap = np.abs(along[band]) - ROBOT_HALF_LENGTH - STALK_RADIUS
+        ahead, behind = gap[along[band] > 0], gap[along[band] <= 0]
+        return (
+            float(ahead.min()) if len(ahead) else np.inf,
+            float(behind.min()) if len(behind) else np.inf,
+        )
+
     def _crash_step(self, pose: np.ndarray, info: dict[str, Any]) -> Decision:
-        """One step of the crash (veer, push, stop) and recovery (back out, realign) manoeuvre."""
+        """One step of the crash (veer, push, pause) and recovery (back out, realign) manoeuvre; a
+        stalled back-out or realignment pauses and backs out again (turning, on a retried back-out)."""
         cfg = self.config
         self.mode_t += self.dt
-        _, heading_error, _ = self._errors(pose)
-        turning = abs(heading_error) < VEER_HEADING  # then straight on into the row
-        veer = np.array([VEER[0], self.veer_sign * VEER[1] * turning])
+        for _ in range(3):  # at most two mode changes per step
+            decision = self._mode_step(pose, info, cfg)
+            if decision is not None:
+                return decision
+        raise AssertionError(f"no decision in mode {self.mode}")  # pragma: no cover
+
+    def _mode_step(self, pose: np.ndarray, info: dict[str, Any], cfg: SyntheticOperatorConfig):
+        held, contact = self._held(), bool(info["in_contact"])
         if self.mode == "veer":
-            if info["in_contact"] or self.mode_t > VEER_TIMEOUT_S:
-                self.mode, self.mode_t = "push", 0.0
+            if held and (contact or self.mode_t > VEER_TIMEOUT_S):
+                self._enter("push")
                 self.push_s = self.rng.uniform(*cfg.push_time)
-            return Decision(veer, segment="crash")
+                return None
+            _, heading_error, _ = self._errors(pose)
+            self.veer_turning &= abs(heading_error) < VEER_HEADING  # then straight on into the row
+            return Decision(
+                np.array([VEER[0], self.veer_sign * VEER[1] * self.veer_turning]), segment="crash"
+            )
         if self.mode == "push":
-            if self.mode_t >= self.push_s:
-                self.mode, self.mode_t = "stop", 0.0
+            if held and self.mode_t > self.push_s:
+                self._pause("backout", "crash")
+                return None
             return Decision(np.array([PUSH_SPEED, 0.0]), segment="crash")
-        if self.mode == "stop":
-            self.mode, self.mode_t = "backout", 0.0
-            self.backout_from = pose[:2].copy()
-            self.backout_m = self.rng.uniform(*cfg.backout_distance)
-            self.touched_free = False
-            return Decision(np.zeros(2), segment="crash")
+        if self.mode == "pause":
+            if self.step - self.mode_start >= self.pause_steps:
+                self._start(self.pause_then, pose)
+                return None
+            return Decision(np.zeros(2), segment=self.pause_segment)
+        self.free_steps = 0 if contact else self.free_steps + 1
+        moved = float(np.linalg.norm(pose[:2] - self.from_xy))
+        if self.mode == "clear":
+            if held and (
+                (moved >= CLEAR_DISTANCE and self.free_steps >= FREE_STEPS) or self.mode_t > CLEAR_TIMEOUT_S
+            ):
+                self._pause("realign", "recovery")
+                return None
+            if held and self._stalled():
+                self._pause("clear", "recovery")
+                return None
+            return Decision(np.array([self.clear_v, self.clear_omega]), segment="recovery")
         if self.mode == "backout":
             _, heading_error, _ = self._errors(pose)
-            backed = np.linalg.norm(pose[:2] - self.backout_from)
-            # straight back while touching (turning wedges the robot in the stalks), then straighten up
-            omega = 0.0 if info["in_contact"] else np.clip(0.8 * heading_error / cfg.yaw_gain, -4.0, 4.0)
-            command = np.array([-cfg.backout_speed, omega])
-            self.touched_free |= not info["in_contact"]
-            done = (backed >= self.backout_m and not info["in_contact"]) or self.mode_t > BACKOUT_TIMEOUT_S
-            if (
-                done
-                or (self.touched_free and info["in_contact"])
-                or self._margin(pose, command) < STUCK_GUARD
+            touched_again = self.straighten and contact  # clear of the row, then touching the next one
+            self.straighten |= self.free_steps >= FREE_STEPS
+            if held and (
+                (moved >= self.backout_m and not contact) or touched_again or self.mode_t > BACKOUT_TIMEOUT_S
             ):
-                self.mode, self.mode_t, self.aligned_s = "realign", 0.0, 0.0
-            else:
-                return Decision(command, segment="recovery")
-        cross, heading_error, _ = self._errors(pose)  # realign: slow, careful tracking on the true pose
+                self._pause("realign", "recovery")
+                return None
+            if held and self._stalled():
+                self._pause("clear", "recovery")
+                return None
+            # straight back while touching (turning wedges the robot in the stalks), then straighten up
+            omega = 0.0
+            if self.straighten:
+                omega = np.clip(0.8 * heading_error / cfg.yaw_gain, -STRAIGHTEN_OMEGA, STRAIGHTEN_OMEGA)
+            return Decision(np.array([-cfg.backout_speed, omega]), segment="recovery")
+        # realign: slow, careful tracking on the true pose
+        cross, heading_error, _ = self._errors(pose)
         aligned = abs(heading_error) < ALIGNED_HEADING and abs(cross) < ALIGNED_CROSS
         self.aligned_s = self.aligned_s + self.dt if aligned else 0.0
-        if self.aligned_s >= ALIGNED_S:
-            self.mode = "normal"
+        if held and self.aligned_s >= ALIGNED_S:
+            self._enter("normal")
             self.recoveries += 1
+            return Decision(action=self._track(self.seen[0], self.cruise))
+        if held and self._stalled():  # wedged again: free the robot and retry
+            self._pause("clear", "recovery")
+            return None
         command = self._track(pose, cfg.turn_speed)
         command[1] = np.clip(command[1], -REALIGN_OMEGA, REALIGN_OMEGA)
-        if self._margin(pose, command) < STUCK_GUARD:  # about to trip the stuck rule: try something else
-            turns = (-REALIGN_OMEGA, 0.0, REALIGN_OMEGA)
-            candidates = [command, *(np.array([v, w]) for v in (0.4, -0.4) for w in turns)]
-            command = max(candidates, key=lambda c: self._margin(pose, c))
         return Decision(command, segment="recovery")
-
-    def _margin(self, pose: np.ndarray, command: np.ndarray, steps: int = 3) -> float:
-        """Smallest distance, over the next ``steps`` steps holding ``command``, between the predicted
-        position and the position the env's stuck rule will compare it with (2 s earlier)."""
-        history, cfg = self.history, self.config
-        if len(history) < history.maxlen:
-            return np.inf
-        x, y, yaw = pose
-        v = np.sign(command[0]) * max(abs(command[0]) - SKID_LOSS * abs(command[1]), 0.0)
-        margin = np.inf
-        for j in range(1, steps + 1):
-            yaw += cfg.yaw_gain * command[1] * self.dt
-            x += v * np.cos(yaw) * self.dt
-            y += v * np.sin(yaw) * self.dt
-            margin = min(margin, float(np.hypot(x - history[j][0], y - history[j][1])))
-        return margin
 
 
 def crash_stats(out: Path, seeds: list[int] | None = None) -> dict[str, float]:

@@ -6,7 +6,8 @@ phase, contacts, episode count). It runs in real time at the control rate (10 Hz
 itself when the env ends it (success or failure) or at the step limit; it can also be finished early,
 discarded or re-recorded. Episode ``i`` uses seed ``seed + i``, skipping seeds already on disk; a
 discarded episode's seed is skipped, a re-recorded one is driven again. Closing the window or Ctrl-C
-ends the session: finished episodes stay, the one in progress is dropped.
+ends the session: finished episodes stay, the one in progress is dropped. It needs a display (X11 or
+Wayland); without one it stops with an error (``SDL_VIDEODRIVER=dummy`` runs it headless on purpose).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+
+from lerobot_rowturn.collect import add_state_features_argument, env_kwargs
 
 KEYMAP = """\
 keyboard:
@@ -41,6 +44,8 @@ SPEED_AXIS, TURN_AXIS = 1, 3
 BUTTONS = {0: "start", 1: "discard", 2: "stop", 3: "rerecord", 9: "quit"}
 CAMERA_HEIGHT_PX = 192
 BIRDSEYE_PX = 320
+HEADLESS_DRIVERS = ("dummy", "offscreen")
+"""SDL video drivers that show nothing; SDL falls back to ``offscreen`` when it finds no display."""
 PANEL = (20, 20, 24)
 TEXT = (230, 230, 230)
 
@@ -332,6 +337,24 @@ def window_size(image_height: int, image_width: int) -> tuple[int, int]:
     return max(cams, BIRDSEYE_PX + 480), CAMERA_HEIGHT_PX + 2 + BIRDSEYE_PX
 
 
+def require_display() -> None:
+    """Raise `ValueError` unless SDL (initialised) has a display to show the window on; a headless driver
+    named in ``SDL_VIDEODRIVER`` (as the tests do) is taken as meant."""
+    import pygame
+
+    driver = pygame.display.get_driver() if pygame.display.get_init() else None
+    if driver is not None and (
+        driver not in HEADLESS_DRIVERS or driver in os.environ.get("SDL_VIDEODRIVER", "").split(",")
+    ):
+        return
+    found = [f"{k}={os.environ[k]}" for k in ("DISPLAY", "WAYLAND_DISPLAY") if os.environ.get(k)]
+    raise ValueError(
+        "teleop needs a display for its window and SDL found none "
+        f"({', '.join(found) or 'DISPLAY and WAYLAND_DISPLAY are unset'}; video driver {driver!r}); "
+        "run it on a desktop, over ssh -X, or under a virtual display: xvfb-run -a rowturn teleop ..."
+    )
+
+
 class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
     pass
 
@@ -354,6 +377,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-noise-scale", type=float, default=1.0, help="widens the initial pose noise")
     parser.add_argument("--image-height", type=int, default=96, help="camera image height (pixels)")
     parser.add_argument("--image-width", type=int, default=128, help="camera image width (pixels)")
+    add_state_features_argument(parser)
     parser.add_argument("--max-speed", type=float, default=0.6, help="largest forward speed command (m/s)")
     parser.add_argument("--max-steps", type=int, default=600, help="step limit per episode (10 per second)")
 
@@ -364,12 +388,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     os.environ.setdefault("SDL_FRAMEBUFFER_ACCELERATION", "0")
     import pygame
 
-    from lerobot_rowturn.collect import env_kwargs
     from lerobot_rowturn.env import CornRowTurnEnv
 
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if args.max_steps < 1:
+        raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
     env = CornRowTurnEnv(**env_kwargs(args))
     pygame.init()
     try:
+        require_display()
         if args.device == "gamepad":
             pygame.joystick.init()
             if not pygame.joystick.get_count():

@@ -1,8 +1,16 @@
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
+import av
 import pytest
 from hub_server import HubServer
+
+from lerobot_rowturn.episodes import VERBOSE_ENV
+
+# FFmpeg's own log stays at errors in tests and in the worker processes they start, whatever the shell sets.
+os.environ.pop(VERBOSE_ENV, None)
+av.logging.set_libav_level(av.logging.ERROR)
 
 
 @pytest.fixture

@@ -1,6 +1,7 @@
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,6 +12,7 @@ import numpy as np
 import pytest
 
 from lerobot_rowturn import collect
+from lerobot_rowturn.cli import main
 from lerobot_rowturn.episodes import list_episodes, read_episode
 
 OPTIONS = [
@@ -97,6 +99,66 @@ def test_worker_count_does_not_change_results(collected, tmp_path):
 def test_unknown_rows_to_skip_is_rejected():
     with pytest.raises(SystemExit):
         _args("x", "--rows-to-skip", "one")
+
+
+@pytest.mark.parametrize(
+    "option, message",
+    [
+        ("--image-height=0", "image size must be within 16..1024 pixels"),
+        ("--preset=bogus", "unknown field preset 'bogus'"),
+        ("--rows-to-skip=9", "rows_to_skip must be one of"),
+        ("--crash-rate=2", "crash_rate must be in"),
+        ("--seed=-5", "--seed must be >= 0, got -5"),
+        ("--max-steps=0", "--max-steps must be >= 1, got 0"),
+    ],
+)
+def test_bad_options_stop_with_their_own_message_before_any_worker(tmp_path, capsys, option, message):
+    argv = ["collect", "--out", str(tmp_path / "raw"), "--expert", "synthetic-teleop", option]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rowturn collect: error: ") and message in err and "process pool" not in err
+    assert not (tmp_path / "raw").exists()
+
+
+def test_damaged_episodes_on_disk_are_moved_aside_and_collected_again(collected, tmp_path, capsys):
+    out, _ = collected
+    for name in ("mpc-0000040", "mpc-0000041", "mpc-0000042"):
+        shutil.copytree(out / name, tmp_path / name)
+    (tmp_path / "mpc-0000040" / "meta.json").write_text('{"version": 1, "sou')
+    steps = tmp_path / "mpc-0000041" / "steps.npz"
+    steps.write_bytes(steps.read_bytes()[:100])
+    summary = collect.run(
+        _args(tmp_path, "--episodes", "3", "--workers", "1", "--max-steps", "40", "--perturb", "dart")
+    )
+    assert summary["collected"] == 2 and summary["skipped"] == 1
+    err = capsys.readouterr().err
+    assert (
+        "mpc-0000040: meta.json: is not valid JSON" in err and "mpc-0000041: steps.npz: is truncated" in err
+    )
+    assert (tmp_path / ".damaged-mpc-0000040" / "meta.json").read_text() == '{"version": 1, "sou'
+    assert (tmp_path / ".damaged-mpc-0000041" / "steps.npz").stat().st_size == 100
+    redone, original = _steps(tmp_path), _steps(out)
+    assert sorted(redone) == sorted(original)
+    for name, episode in redone.items():
+        assert episode.meta["outcome"] == original[name].meta["outcome"]
+        assert np.array_equal(episode.steps["action"], original[name].steps["action"])
+
+
+FFMPEG_LOG = ("[libx264 @", "Auto-inserting", "moov atom")
+
+
+@pytest.mark.parametrize("verbose", [False, True])
+def test_converting_prints_ffmpeg_log_only_with_verbose(collected, tmp_path, verbose):
+    out, _ = collected
+    argv = [sys.executable, "-m", "lerobot_rowturn.cli", *(["--verbose"] if verbose else [])]
+    argv += ["convert", str(out), "--repo-id", "local/quiet", "--root", str(tmp_path / "ds"), "--no-progress"]
+    env = {k: v for k, v in os.environ.items() if k != "ROWTURN_VERBOSE"}
+    done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    printed = [
+        line for line in (done.stdout + done.stderr).splitlines() if any(s in line for s in FFMPEG_LOG)
+    ]
+    assert bool(printed) == verbose, printed[:5]
 
 
 def test_synthetic_teleop_collection_reports_crash_rates(tmp_path):

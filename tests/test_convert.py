@@ -1,4 +1,5 @@
-"""Raw episodes -> LeRobotDataset: round trip, filters, crash dropping, bad input, re-runs, a training run.
+"""Raw episodes -> LeRobotDataset: round trip, filters, crash dropping, bad input, re-runs, duplicates,
+guarded overwrites, killed runs, the card, a training run.
 
 The raw episodes are recorded once per module with the real env (48x64 images) and a scripted cruise
 controller; the bad-input cases are corrupted copies of them.
@@ -10,7 +11,10 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +22,7 @@ import pytest
 
 from lerobot_rowturn import convert as convert_stage
 from lerobot_rowturn.convert import EXTRAS, SIDECAR, convert
-from lerobot_rowturn.episodes import CAMERAS, EpisodeError, list_episodes, read_episode
+from lerobot_rowturn.episodes import CAMERAS, EpisodeError, _alive, list_episodes, read_episode
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -47,8 +51,9 @@ class Cruise:
 
 @pytest.fixture(scope="module")
 def raw(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """mpc: 3 episodes of 20 frames (seed 1 has crash frames 5-7); teleop: 2 of 16; small: 1 at 40x56."""
-    from lerobot_rowturn.env import CornRowTurnEnv
+    """mpc: 3 episodes of 20 frames (seed 1 has crash frames 5-7); teleop: 2 of 16; small: 1 at 40x56;
+    full: 1 of 8 with every state feature."""
+    from lerobot_rowturn.env import STATE_FEATURES, CornRowTurnEnv
     from lerobot_rowturn.recording import run_episode
 
     base = tmp_path_factory.mktemp("raw")
@@ -62,7 +67,10 @@ def raw(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     small = CornRowTurnEnv(image_height=40, image_width=56)
     run_episode(small, Cruise(), seed=9, source="mpc", out_dir=base / "small", max_steps=12)
     small.close()
-    return {"mpc": base / "mpc", "teleop": base / "teleop", "small": base / "small", "base": base}
+    full = CornRowTurnEnv(image_height=H, image_width=W, state_features=list(STATE_FEATURES))
+    run_episode(full, Cruise(), seed=5, source="mpc", out_dir=base / "full", max_steps=8)
+    full.close()
+    return {k: base / k for k in ("mpc", "teleop", "small", "full")} | {"base": base}
 
 
 @pytest.fixture(scope="module")
@@ -284,6 +292,213 @@ def test_cli_stage_and_workers_match(mixed: tuple[Path, dict], raw: dict[str, Pa
     ours, ref = _columns(_open(root)), _columns(_open(mixed[0]))
     for key in ("observation.state", "action", "info.pose", "episode_index", "index", "task_index"):
         np.testing.assert_array_equal(np.stack(ours[key]), np.stack(ref[key]))
+
+
+def _tree(path: Path) -> dict[str, bytes]:
+    return {p.relative_to(path).as_posix(): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def test_overwrite_and_append_only_touch_a_converted_dataset(raw: dict[str, Path], tmp_path: Path) -> None:
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "todo.txt").write_text("keep me")
+    raws = tmp_path / "raws"
+    shutil.copytree(raw["teleop"], raws / "teleop")
+    ds = tmp_path / "ds"
+    convert([raw["mpc"]], "local/x", ds, progress=False)
+    (ds / "notes.txt").write_text("keep me too")
+    cases = [
+        (notes, raws / "teleop", "it is not a dataset made by rowturn convert"),
+        (raws / "teleop", raws / "teleop", "it holds the raw episodes in"),
+        (raws, Path(os.path.relpath(raws / "teleop")), "it holds the raw episodes in"),
+        (ds, raws / "teleop", r"it holds \['notes.txt'\], which are not part of a dataset"),
+    ]
+    for root, source, problem in cases:
+        before = _tree(root)
+        for mode, verb in (("overwrite", "overwrite"), ("append", "append to")):
+            with pytest.raises(ValueError, match=f"refusing to {verb} {root}: {problem}"):
+                convert([source], "local/x", root, mode=mode, progress=False)
+            assert _tree(root) == before
+            _no_leftovers(root)
+
+
+def test_duplicates_are_skipped_and_listed(raw: dict[str, Path], tmp_path: Path) -> None:
+    mpc = [str(p) for p in list_episodes(raw["mpc"])]
+    root = tmp_path / "ds"
+    out = convert([raw["mpc"], raw["mpc"]], "local/x", root, progress=False)
+    assert out["episodes"] == 3 and out["duplicates"] == mpc
+
+    # Same source and seed, another task: collected with other settings, so a new episode.
+    other = tmp_path / "other" / "mpc-0000000"
+    shutil.copytree(mpc[0], other)
+    meta = json.loads((other / "meta.json").read_text())
+    (other / "meta.json").write_text(json.dumps({**meta, "task_string": "turn right, skip 2 rows"}))
+    out = convert([raw["teleop"], raw["mpc"], other.parent], "local/x", root, mode="append", progress=False)
+    assert out["episodes"] == 3 and out["total_episodes"] == 6 and out["duplicates"] == mpc
+    rows = _sidecar(root)
+    assert [r["raw_path"] for r in rows[3:]] == [*map(str, list_episodes(raw["teleop"])), str(other)]
+
+    before = _tree(root)
+    with pytest.raises(ValueError, match=r"nothing to convert in .*: 6 duplicates \(already in the dataset"):
+        convert([raw["mpc"], raw["teleop"], other.parent], "local/x", root, mode="append", progress=False)
+    assert _tree(root) == before
+    _no_leftovers(root)
+
+
+@pytest.mark.parametrize(
+    ("vcodec", "crf", "allowed"), [("h264", 999, 51), ("h264", -1, 51), ("libsvtav1", 64, 63)]
+)
+def test_crf_outside_the_codec_range_is_refused(
+    vcodec: str, crf: int, allowed: int, tmp_path: Path, capsys
+) -> None:
+    from lerobot_rowturn.cli import main
+
+    root = tmp_path / "ds"
+    argv = ["convert", str(tmp_path / "raw"), "--repo-id=local/x", f"--root={root}", f"--vcodec={vcodec}"]
+    assert main([*argv, f"--crf={crf}", "--no-progress"]) == 2
+    # Refused before anything is read: the raw folder does not even exist.
+    assert (
+        f"error: crf for {vcodec} must be in 0..{allowed} (lower is better), got {crf}"
+        in capsys.readouterr().err
+    )
+    assert list(tmp_path.iterdir()) == []
+    assert convert_stage.encoder_config(vcodec, allowed).crf == allowed
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen(["true"])
+    proc.wait()
+    return proc.pid
+
+
+def test_temporaries_of_dead_writers_are_cleaned_up(tmp_path: Path) -> None:
+    root = tmp_path / "ds"
+
+    def hidden(name: str) -> Path:
+        (tmp_path / name / "meta").mkdir(parents=True)
+        (tmp_path / name / "meta" / "info.json").write_text(name)
+        return tmp_path / name
+
+    dead = _dead_pid()
+    stale, live = hidden(f".ds.tmp-{dead}-0123abcd"), hidden(f".ds.tmp-{os.getpid()}-0123abcd")
+    moved = hidden(f".ds.old-{dead}-89abcdef")
+    others = [hidden(f".ds2.tmp-{dead}-0123abcd"), hidden(f".ds.tmp-{dead}")]  # not ours / not our naming
+    convert_stage._remove_stale(root)
+    assert not stale.exists() and live.exists() and all(p.exists() for p in others)
+    # A dataset moved aside by a writer killed before the new one was in place is put back.
+    assert not moved.exists() and (root / "meta" / "info.json").read_text() == moved.name
+    # Once root is in place, a dead writer's old copy is garbage.
+    moved = hidden(f".ds.old-{dead}-89abcdef")
+    convert_stage._remove_stale(root)
+    assert not moved.exists() and (root / "meta" / "info.json").read_text() == f".ds.old-{dead}-89abcdef"
+
+
+def _descendants(pid: int) -> set[int]:
+    """The processes below ``pid`` now."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+@pytest.mark.slow
+def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
+    raw: dict[str, Path], tmp_path: Path
+) -> None:
+    src = tmp_path / "raw"
+    for k in range(4):  # 20 distinct episodes, so that the workers are caught at work
+        for ep in list_episodes(raw["mpc"]) + list_episodes(raw["teleop"]):
+            shutil.copytree(ep, src / f"{ep.name}-{k}")
+            meta = json.loads((ep / "meta.json").read_text())
+            (src / f"{ep.name}-{k}" / "meta.json").write_text(
+                json.dumps({**meta, "seed": meta["seed"] + 100 * k})
+            )
+    root = tmp_path / "ds"
+    cmd = [
+        str(VENV_BIN / "rowturn"),
+        "convert",
+        str(src),
+        "--repo-id=local/x",
+        f"--root={root}",
+        "--workers=2",
+    ]
+    with open(tmp_path / "stderr.txt", "w") as stderr:
+        proc = subprocess.Popen([*cmd, "--no-progress"], stdout=subprocess.DEVNULL, stderr=stderr)
+    try:
+        deadline = time.monotonic() + 180
+        while not list(tmp_path.glob(".ds.tmp-*/shard-*/meta/info.json")):  # the workers are writing
+            assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()[-3000:]
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        helpers = _descendants(proc.pid)  # forkserver, resource tracker, the two workers
+        assert len(helpers) >= 4, helpers
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    deadline = time.monotonic() + 5
+    while (alive := [p for p in helpers if _alive(p)]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not alive, f"still running after the converter was killed: {alive}"
+    assert not root.exists() and list(tmp_path.glob(".ds.tmp-*"))
+
+    out = convert([src], "local/x", root, progress=False)
+    assert out["episodes"] == 20
+    _no_leftovers(root)
+
+
+def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: Path) -> None:
+    import inspect
+
+    import mujoco
+    from lerobot_rowturn.envs import ROBOT_XML
+
+    from lerobot_rowturn import cards
+    from lerobot_rowturn.env import GYRO_BIAS, ODOMETRY_SCALE_ERROR, STATE_FEATURES, CornRowTurnEnv
+    from lerobot_rowturn.mpc import MU, NU
+
+    root = tmp_path / "ds"
+    convert([raw["full"]], "local/x", root, progress=False)
+    card = (root / "README.md").read_text()
+    assert "## Sensors" in card and "## Known limitations" in card
+
+    model = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
+    for cam in CAMERAS:
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, cam)
+        view = np.zeros(3)
+        mujoco.mju_rotVecQuat(view, np.array([0.0, 0.0, -1.0]), model.cam_quat[i])
+        pos = ", ".join(f"{v:g}" for v in model.cam_pos[i])
+        yaw = round(np.degrees(np.arctan2(view[1], view[0])))
+        assert f"| {cam} | {W}×{H} px | 90° | {pos} | {yaw}° | 0° |" in card
+
+    names = [n for group in STATE_FEATURES.values() for n in group]
+    assert set(cards.state_docs()) == set(names)
+    assert all(f"| `{name}` |" in card for name in names)
+    v_std, omega_std = inspect.signature(CornRowTurnEnv).parameters["odometry_noise"].default
+    for figure in (
+        f"{v_std} m/s",
+        f"{omega_std} rad/s",
+        f"{GYRO_BIAS} rad/s",
+        f"{100 * ODOMETRY_SCALE_ERROR:g} %",
+    ):
+        assert figure in card
+    assert f"mu = {MU}" in card and f"nu = {NU}" in card and "privileged pose" in card
+    assert "do not bend" in card and "Simulation only" in card
+
+    # The card is written without loading the simulator.
+    code = (
+        "import sys, lerobot_rowturn.cards as c; c.state_docs(); c.camera_poses(); print(sorted(sys.modules))"
+    )
+    loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "'mujoco'" not in loaded and "'casadi'" not in loaded
 
 
 def test_lerobot_train_two_steps(mixed: tuple[Path, dict], tmp_path: Path) -> None:

@@ -243,3 +243,28 @@ def test_a_robot_asked_to_move_that_does_not_is_stuck_even_after_a_pause():
             break
     assert terminated and info["termination"] == "stuck"
     e.close()
+
+
+@pytest.mark.parametrize("lane", [99, -1, 6, True, 1.5, [0, 7], []])
+def test_start_lane_outside_the_field_is_rejected_up_front(lane):
+    with pytest.raises(ValueError, match=r"start_lane must be a lane 0\.\.5 .*6 gaps.*7 rows"):
+        CornRowTurnEnv(start_lane=lane, **SMALL)
+
+
+def test_reset_option_start_lane_is_checked_and_a_list_is_drawn_from(env):
+    with pytest.raises(ValueError, match=r"start_lane must be a lane 0\.\.5"):
+        env.reset(seed=0, options={"start_lane": 99})
+    lanes = set()
+    for seed in range(8):
+        env.reset(seed=seed, options={"start_lane": [0, 2]})
+        lanes.add(env.task.start_lane)
+    assert lanes == {0, 2}
+
+
+@pytest.mark.parametrize("action", [[0.5 + 1j, 0.0], np.array([0.1, 0.2], np.complex64), [True, False]])
+def test_complex_or_bool_actions_raise_and_change_nothing(env, action):
+    env.reset(seed=4)
+    qpos = env.data.qpos.copy()
+    with pytest.raises(ValueError, match="real numeric"):
+        env.step(action)
+    np.testing.assert_array_equal(env.data.qpos, qpos)

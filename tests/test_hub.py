@@ -444,7 +444,7 @@ def test_rowturn_push_command(hub_server, tmp_path: Path) -> None:
         hub_server,
         tmp_path,
         [
-            ("build", {"root": root}),
+            ("build", {"root": root, "readme": OUR_CARD}),
             ("cli_push", {"root": root, "repo_id": "org/cli"}),
             ("refs", {"repo_id": "org/cli"}),
         ],
@@ -452,3 +452,11 @@ def test_rowturn_push_command(hub_server, tmp_path: Path) -> None:
     assert pushed["code"] == 0 and pushed["summary"]["repo_id"] == "org/cli"
     assert pushed["summary"]["url"].startswith(hub_server.endpoint)
     assert refs["tags"]["v3.0"] == refs["branches"]["main"]
+    # The tag holds our card, body unchanged, with the tags added, committed right after the data: no
+    # commit ever held LeRobot's card.
+    card = hub_server.read_file("org/cli", "v3.0", "README.md").decode()
+    assert card.split("---\n", 2)[2] == OUR_CARD.split("---\n", 2)[2]
+    assert all(f"- {tag}\n" in card for tag in ("rowturn", "LeRobot", "quickstart"))
+    log = hub_server.git("org/cli", "log", "--format=%H", "main").split()
+    assert len(log) == 3, log  # card, data, initial commit
+    assert "README.md" not in hub_files(hub_server, "org/cli", log[1])

@@ -1,8 +1,16 @@
 """`rowturn quickstart` end to end at the smallest size, and its stage reuse on a re-run."""
 
 import json
+import shlex
+import sys
+from pathlib import Path
 
-from lerobot_rowturn.cli import main
+import pytest
+
+from lerobot_rowturn.cli import build_parser, main
+from lerobot_rowturn.evaluate import _env_config
+from lerobot_rowturn.lerobot_config import BOTH
+from lerobot_rowturn.quickstart import train_command
 
 SMALL = ["--mpc-episodes", "2", "--teleop-episodes", "1", "--train-steps", "2", "--eval-episodes", "1"]
 
@@ -21,7 +29,34 @@ def test_quickstart_runs_every_stage_and_reuses_them(tmp_path, capsys):
     )
     for path in ("dataset/README.md", "eval_policy/birdseye.png", "eval_mpc/metrics.json", "rollout.mp4"):
         assert (out / path).is_file(), path
+    as_run = report.split("Quickstart commands, as run:")[1].split("```")[1].splitlines()[1:]
+    assert [shlex.split(line)[0] for line in as_run] == ["rowturn"] * 3 + ["lerobot-train"] + ["rowturn"] * 2
+    assert as_run[3].startswith("lerobot-train --config_path=")
     stamp = (out / "stages" / "train.json").stat().st_mtime
     assert main(["quickstart", "--out", str(out), *SMALL]) == 0
     assert (out / "stages" / "train.json").stat().st_mtime == stamp, "a finished stage was redone"
     assert "reused" in capsys.readouterr().err
+
+
+def test_the_training_command_as_run_names_its_program(tmp_path):
+    command = train_command(tmp_path, tmp_path / "dataset", 300, "cpu")
+    assert command[0] == "lerobot-train" and command[1].startswith("--config_path=")
+    assert Path(command[1].split("=", 1)[1]).is_file()
+    assert Path(sys.executable).with_name(command[0]).is_file(), (
+        "lerobot-train is not installed beside python"
+    )
+
+
+@pytest.mark.parametrize("given", ["random", "both"])
+def test_eval_says_random_for_drawn_per_episode_and_takes_both_as_an_alias(tmp_path, given):
+    argv = [
+        "eval",
+        "--expert=mpc",
+        f"--out={tmp_path}",
+        f"--direction={given}",
+        f"--initial-condition={given}",
+    ]
+    args = build_parser().parse_args(argv)
+    assert args.direction == args.initial_condition == "random"
+    cfg = _env_config(args, 48, 64, None, ["velocity"])
+    assert cfg.direction == cfg.initial_condition == BOTH

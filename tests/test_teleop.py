@@ -11,10 +11,16 @@ import numpy as np
 import pygame
 import pytest
 
-from lerobot_rowturn.cli import build_parser
+from lerobot_rowturn.cli import build_parser, main
 from lerobot_rowturn.env import CornRowTurnEnv
 from lerobot_rowturn.episodes import list_episodes, read_episode
-from lerobot_rowturn.teleop import GamepadDriver, KeyboardDriver, TeleopSession, window_size
+from lerobot_rowturn.teleop import (
+    GamepadDriver,
+    KeyboardDriver,
+    TeleopSession,
+    require_display,
+    window_size,
+)
 
 
 class ScriptedClock:
@@ -140,3 +146,24 @@ def test_help_lists_the_keys(capsys):
     text = capsys.readouterr().out
     for needle in ("Up / W", "Backspace", "re-record", "deadzone", "--device"):
         assert needle in text
+
+
+def test_without_a_display_teleop_stops_with_a_clear_error(tmp_path, monkeypatch, capsys):
+    for var in ("SDL_VIDEODRIVER", "DISPLAY", "WAYLAND_DISPLAY"):
+        monkeypatch.delenv(var, raising=False)  # SDL then falls back to its offscreen driver
+    assert main(["teleop", "--out", str(tmp_path), "--image-height", "48", "--image-width", "64"]) == 2
+    err = capsys.readouterr().err
+    assert "rowturn teleop: error: teleop needs a display" in err and "xvfb-run" in err
+    assert "DISPLAY and WAYLAND_DISPLAY are unset" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_headless_driver_asked_for_is_accepted(screen):
+    assert os.environ["SDL_VIDEODRIVER"] == pygame.display.get_driver() == "dummy"
+    require_display()
+
+
+@pytest.mark.parametrize("option", ["--seed=-1", "--max-steps=0"])
+def test_bad_seed_or_step_limit_is_rejected(tmp_path, capsys, option):
+    assert main(["teleop", "--out", str(tmp_path), option]) == 2
+    assert "must be >= " in capsys.readouterr().err

@@ -1,0 +1,67 @@
+"""Building blocks of the multi-stage commands (``quickstart``, ``recipe``): cached stages, in-process
+``rowturn`` stages and stock ``lerobot-train`` runs that resume where they stopped."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+
+def stage(out: Path, name: str, work: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """Run ``work`` unless an earlier run finished it; its summary is kept in ``stages/<name>.json``."""
+    done = out / "stages" / f"{name}.json"
+    if done.is_file():
+        print(f"[{out.name}] {name}: done earlier, reused", file=sys.stderr, flush=True)
+        return json.loads(done.read_text())
+    print(f"[{out.name}] {name} ...", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    summary = {**work(), "stage_seconds": round(time.perf_counter() - start, 1)}
+    done.parent.mkdir(parents=True, exist_ok=True)
+    done.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def run_rowturn(name: str, argv: list[str]) -> dict[str, Any]:
+    """Run one ``rowturn`` stage in this process, exactly as the console script would; its summary gains
+    the pasteable ``command``."""
+    from lerobot_rowturn.cli import build_parser
+
+    args = build_parser().parse_args([name, *argv])
+    return {**args._run(args), "command": " ".join(["rowturn", name, *argv])}
+
+
+def lerobot_train_program() -> str:
+    """``lerobot-train`` beside this interpreter (the venv's, even when it is not on PATH)."""
+    beside = Path(sys.executable).with_name("lerobot-train")
+    return str(beside) if beside.is_file() else shutil.which("lerobot-train") or "lerobot-train"
+
+
+def last_checkpoint(run_dir: Path) -> Path:
+    return run_dir / "checkpoints" / "last" / "pretrained_model"
+
+
+def lerobot_train(run_dir: Path, flags: list[str], log: Path, *, resume: bool) -> list[str]:
+    """Run stock ``lerobot-train`` with ``flags`` into ``run_dir``; returns the command as run.
+
+    With ``resume`` and a checkpoint in ``run_dir``, training continues from it (``--resume=true``);
+    otherwise a half-finished ``run_dir`` is started again.
+    """
+    config = last_checkpoint(run_dir) / "train_config.json"
+    if resume and config.is_file():
+        command = [lerobot_train_program(), f"--config_path={config}", "--resume=true"]
+    else:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        command = [lerobot_train_program(), *flags, f"--output_dir={run_dir}"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    with open(log, "a") as f:
+        result = subprocess.run(command, env=env, stdout=f, stderr=subprocess.STDOUT, check=False)
+    if result.returncode:
+        raise RuntimeError(f"lerobot-train failed (exit {result.returncode}); see {log}")
+    return command

@@ -1,0 +1,49 @@
+"""``rowturn recipe`` end to end at toy scale: collection with the recipe's state features, conversion,
+stock ``lerobot-train`` from the ``cpu-turn`` config, every checkpoint through stock ``lerobot-eval``."""
+
+import json
+
+import pytest
+
+from lerobot_rowturn.cli import build_parser, main
+from lerobot_rowturn.recipe import EVAL_SEED, TRAIN_SEEDS
+
+
+def _recipe(argv):
+    args = build_parser().parse_args(["recipe", *argv])
+    return args._run(args)
+
+
+@pytest.mark.slow
+def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
+    out = tmp_path / "recipe"
+    argv = [
+        *("--out", str(out), "--mpc-episodes", "2", "--dart-episodes", "1", "--steps", "2"),
+        *("--save-freq", "1", "--eval-episodes", "1", "--eval-episode-length", "12", "--workers", "1"),
+    ]
+    summary = _recipe(argv)
+    assert summary["steps"] == 2 and summary["episodes"] == 1
+    assert summary["success_by_initial_condition"].keys() <= {"in_row", "row_end"}
+    train_config = json.loads(
+        (out / "train/checkpoints/000002/pretrained_model/train_config.json").read_text()
+    )
+    assert train_config["env"]["state_features"] == ["velocity", "heading", "displacement"]
+    state = train_config["policy"]["input_features"]["observation.state"]["shape"]
+    assert state == [5]
+    curve = json.loads((out / "learning_curve.json").read_text())
+    assert [c["step"] for c in curve] == [1, 2]
+    for step in (1, 2):  # each checkpoint ran on the same held-out seed through lerobot-eval
+        records = [json.loads(line) for line in (out / f"eval/{step:06d}/episodes.jsonl").open()]
+        assert [r["seed"] for r in records] == [EVAL_SEED]
+    report = (out / "REPORT.md").read_text()
+    assert "![learning curve](learning_curve.png)" in report and "lerobot-train --config_path=" in report
+    assert (out / "learning_curve.png").stat().st_size > 10_000
+    again = _recipe(argv)  # every stage is reused
+    assert again["success_rate"] == summary["success_rate"] and again["minutes"] < 0.5
+
+
+def test_recipe_refuses_held_out_seeds_inside_the_training_seeds(tmp_path, capsys):
+    seed = TRAIN_SEEDS["dart"] + 3
+    assert main(["recipe", "--out", str(tmp_path), "--eval-seed", str(seed)]) == 2
+    assert "overlaps the dart training seeds" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
