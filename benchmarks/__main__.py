@@ -13,6 +13,7 @@ BENCHMARKS: dict[str, list[str] | None] = {  # module -> its argv (None: a main(
     "bench_mpc": ["--episodes", "4", "--collect", "10"],
     "bench_convert": [],
     "bench_eval": [],
+    "bench_train": [],
 }
 
 
