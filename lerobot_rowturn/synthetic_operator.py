@@ -4,15 +4,36 @@ For headless, large-scale "teleop-style" demonstrations (source ``teleop_synthet
 follows the planner's turn (`planner.plan_turn`, moved earlier or later by a per-episode turn offset)
 with a PD law on the cross-track and heading errors of the pose it saw ``reaction_delay`` steps ago,
 plus the path's curvature as feed-forward; its gains are scaled by a per-episode over-correction factor
-and its yaw-rate command carries slowly varying (Ornstein-Uhlenbeck) noise; its cruise speed is drawn
-per episode and wanders. With probability ``crash_rate`` per episode it veers into a corn row (in the
-start lane when there is room, else in the target lane), pushes on briefly, stops, backs out while
-straightening up and realigns on the path before carrying on.
+and its yaw-rate command carries slowly varying (Ornstein-Uhlenbeck) noise and reaches the stick through
+a short lag (``stick_time``); its cruise speed is drawn per episode and wanders. With probability
+``crash_rate`` per episode it veers into a corn row (in the start lane when there is room, else in the
+target lane), pushes on briefly, stops, backs out (straight while touching, then straightening up) and
+realigns on the path before carrying on.
+
+Like a human, it stops for a moment (``pause_steps``) between manoeuvres, and a manoeuvre that stalls
+(moved < `STALL_DISTANCE` in `STALL_S`: wedged on a stalk) is given up: it stops, drives clear of the
+stalks at whichever end is blocked (`_clearance`, from the field it knows; straight, then turning one way
+or the other on a retry) and realigns again. So it never keeps commanding motion while not moving, which
+is all the env's stuck rule checks now (2 s commanded |v| > 0.05 m/s, moved < 0.1 m; a stopped robot is
+idle). Every manoeuvre lasts two steps or more and the tracking steers through the stick's lag, so its
+on-off steering holds each level and no omega command is a one-frame glitch.
 
 Per-step labels (`recording.Decision.segment`): ``crash`` from the start of the veer until the operator
-starts backing out, ``recovery`` while it backs out and realigns, ``normal`` otherwise. Backing out
-starts well within the env's stuck window (2 s), and the reverse turns the robot so it does not retrace
-its approach. Everything random comes from one generator seeded by the episode seed.
+starts backing out, ``recovery`` while it backs out, frees itself and realigns, ``normal`` otherwise (a
+robot wedged while tracking counts as an unplanned crash). Everything random comes from one generator
+seeded by the episode seed.
+
+Measured on the collector's default task mix (random direction, skip 1 or 2, random initial condition,
+crash rate 0.5, 400 steps), on seeds not used in development: seeds 7340201-7340250, 50/50 succeeded
+(95% Wilson interval 92.9-100%), 50% held a crash followed by a recovery; seeds 9100000-9100049, 50/50
+(92.9-100%), 46%; no episode ended stuck, largest one-frame omega excursion 0.72 rad/s (test bound 1.0)::
+
+    rowturn collect --expert=synthetic-teleop --episodes=50 --seed=7340201 --workers=1 \\
+        --image-height=16 --image-width=16 --out=runs/synthetic-check
+
+(``--seed=9100000`` for the second range; the summary gives ``success_rate``, ``crash_rate`` and
+``recovery_rate``). The issue's seeds 7340201-7340212 (9/12 before, 3 stuck after a crash) are 12/12.
+``tests/test_synthetic_operator.py`` checks 40 more seeds (marked slow).
 """
 
 from __future__ import annotations
@@ -67,6 +88,9 @@ class SyntheticOperatorConfig:
     """Standard deviation (rad/s) of the noise on the omega command."""
     noise_time: float = 0.6
     """Correlation time (s) of the steering noise."""
+    stick_time: float = 0.15
+    """Time constant (s) of the thumb on the stick: the tracking's yaw-rate command follows the steering
+    law through this lag, so pose jitter and noise steps do not make one-frame spikes."""
     turn_offset: Range = (-0.05, 0.2)
     """Shift (m) of the turn: negative turns early, positive late."""
     crash_rate: float = 0.5
@@ -100,7 +124,7 @@ BACKOUT_TIMEOUT_S = 2.5
 STRAIGHTEN_OMEGA = 4.0
 """Largest yaw-rate command (rad/s) while straightening up during the back-out."""
 CLEAR_SPEED = 0.3
-"""Speed (m/s) of the short straight move that frees a stalled robot, away from the stalks at one end."""
+"""Speed (m/s) of the short move that frees a stalled robot, away from the stalks at the blocked end."""
 CLEAR_DISTANCE = 0.1
 CLEAR_TIMEOUT_S = 1.5
 ESCAPE_OMEGA = 3.0
@@ -150,7 +174,7 @@ class SyntheticOperator:
         self.cruise = rng.uniform(*cfg.cruise_speed)
         self.gain = rng.uniform(*cfg.overcorrection)
         self.noise, self.wander, self.wander_phase = 0.0, 0.0, rng.uniform(0, 2 * np.pi)
-        self.t, self.step = 0.0, -1
+        self.t, self.step, self.omega = 0.0, -1, 0.0
         self.start_lane_end = field.lane_end_x(task.start_lane)
         self.target_lane_end = field.lane_end_x(task.target_lane)
         self.target_lane = task.target_lane
@@ -184,8 +208,11 @@ class SyntheticOperator:
                 self.crashes += 1
                 self._pause("clear", "crash")
         if self.mode == "normal":
-            return Decision(action=self._track(self.seen[0], self.cruise))
-        return self._crash_step(pose, info)
+            decision = Decision(action=self._track(self.seen[0], self.cruise))
+        else:
+            decision = self._crash_step(pose, info)
+        self.omega = float(decision.action[1])
+        return decision
 
     def _update_noise(self) -> None:
         cfg, rng = self.config, self.rng
@@ -219,7 +246,8 @@ class SyntheticOperator:
         if abs(kappa) > 0.3:
             v = min(v, cfg.turn_speed * (1.0 + self.wander))
         rate = kappa * v + self.gain * (cfg.k_heading * heading_error - cfg.k_cross * cross)
-        omega = rate / cfg.yaw_gain + self.noise
+        target = rate / cfg.yaw_gain + self.noise
+        omega = self.omega + (1.0 - np.exp(-self.dt / cfg.stick_time)) * (target - self.omega)
         return np.array([v, np.clip(omega, -OMEGA_MAX, OMEGA_MAX)])
 
     def _crash_due(self, pose: np.ndarray, info: dict[str, Any]) -> bool:
@@ -286,7 +314,7 @@ class SyntheticOperator:
 
     def _crash_step(self, pose: np.ndarray, info: dict[str, Any]) -> Decision:
         """One step of the crash (veer, push, pause) and recovery (back out, realign) manoeuvre; a
-        stalled back-out or realignment pauses and backs out again (turning, on a retried back-out)."""
+        stalled back-out, freeing move or realignment pauses, frees the robot (`clear`) and realigns."""
         cfg = self.config
         self.mode_t += self.dt
         for _ in range(3):  # at most two mode changes per step
@@ -331,8 +359,10 @@ class SyntheticOperator:
             return Decision(np.array([self.clear_v, self.clear_omega]), segment="recovery")
         if self.mode == "backout":
             _, heading_error, _ = self._errors(pose)
-            touched_again = self.straighten and contact  # clear of the row, then touching the next one
-            self.straighten |= self.free_steps >= FREE_STEPS
+            # clear of the row (and straightening up for a while), then touching the next one
+            touched_again = self.straighten and self.step - self.straighten_start >= MIN_HOLD and contact
+            if not self.straighten and self.free_steps >= FREE_STEPS:
+                self.straighten, self.straighten_start = True, self.step
             if held and (
                 (moved >= self.backout_m and not contact) or touched_again or self.mode_t > BACKOUT_TIMEOUT_S
             ):
