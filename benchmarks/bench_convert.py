@@ -19,8 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_rowturn.convert import convert, create_dataset, encoder_config, features_for, frame_columns
-from lerobot_rowturn.episodes import CAMERAS, list_episodes, read_episode
+from lerobot_rowturn.constants import CAMERAS
+from lerobot_rowturn.data.convert import convert, create_dataset, encoder_config, frame_columns
+from lerobot_rowturn.data.episodes import list_episodes, read_episode
+from lerobot_rowturn.data.schema import features_for
 
 
 class _Cruise:
@@ -32,7 +34,7 @@ class _Cruise:
         self.t = 0
 
     def act(self, obs: dict, info: dict) -> Any:
-        from lerobot_rowturn.recording import Decision
+        from lerobot_rowturn.experts.controller import Decision
 
         self.t += 1
         return Decision(np.array([0.5, 0.3 * np.sin(self.t / 5)], np.float32))
@@ -40,8 +42,8 @@ class _Cruise:
 
 def record(out: Path, episodes: int, frames: int, height: int, width: int) -> Path:
     """Record ``episodes`` raw episodes of ``frames`` steps each into ``out``."""
-    from lerobot_rowturn.env import CornRowTurnEnv
-    from lerobot_rowturn.recording import run_episode
+    from lerobot_rowturn.data.recording import run_episode
+    from lerobot_rowturn.sim.env import CornRowTurnEnv
 
     env = CornRowTurnEnv(image_height=height, image_width=width)
     for seed in range(episodes):

@@ -7,8 +7,8 @@ import time
 
 import numpy as np
 
-from lerobot_rowturn.env import CornRowTurnEnv
-from lerobot_rowturn.world import CAMERAS
+from lerobot_rowturn.constants import CAMERAS
+from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 STEPS = 150
 

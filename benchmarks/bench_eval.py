@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from lerobot_rowturn import evaluate
-from lerobot_rowturn.lerobot_config import CornRowTurnEnvConfig
-from lerobot_rowturn.metrics import read_jsonl
+from lerobot_rowturn.cli import evaluate
+from lerobot_rowturn.evaluation.metrics import read_jsonl
+from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig
 
 
 class ConstantPolicy(torch.nn.Module):

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_rowturn import collect
-from lerobot_rowturn.env import CornRowTurnEnv
-from lerobot_rowturn.mpc import MPCController
-from lerobot_rowturn.recording import run_episode
+from lerobot_rowturn.cli import collect
+from lerobot_rowturn.data.recording import run_episode
+from lerobot_rowturn.experts.mpc import MPCController
+from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 
 def _episodes(kind: str, seeds: range) -> tuple[list[dict[str, Any]], list[float]]:

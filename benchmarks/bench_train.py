@@ -15,8 +15,8 @@ import time
 
 import torch
 
-from lerobot_rowturn.env import state_names
-from lerobot_rowturn.lerobot_config import POLICY_CONFIGS, CornRowTurnEnvConfig, policy_config_path
+from lerobot_rowturn.plugin.config import POLICY_CONFIGS, CornRowTurnEnvConfig, policy_config_path
+from lerobot_rowturn.sim.env import state_names
 
 CPU_BATCH_CAP = {"paper": 8}
 

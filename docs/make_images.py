@@ -1,11 +1,11 @@
-"""Writes the README's pictures: the three camera views and a bird's-eye view, for both presets."""
+"""Writes the README's camera picture: the three camera views and a bird's-eye view, in three fields."""
 
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from lerobot_rowturn.env import CornRowTurnEnv
+from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 OUT = Path(__file__).parent
 
@@ -24,12 +24,6 @@ def main() -> None:
         rows.append(view)
         env.close()
     cv2.imwrite(str(OUT / "camera_views.png"), cv2.cvtColor(np.concatenate(rows, axis=0), cv2.COLOR_RGB2BGR))
-
-    env = CornRowTurnEnv(image_height=96, image_width=128, camera_noise=False)
-    env.reset(seed=3)
-    big = env.birdseye(720)
-    cv2.imwrite(str(OUT / "birdseye.png"), cv2.cvtColor(big, cv2.COLOR_RGB2BGR))
-    env.close()
 
 
 if __name__ == "__main__":

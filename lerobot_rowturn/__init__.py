@@ -3,7 +3,7 @@
 Importing the package registers ``CornRowTurn-v0`` with gymnasium, so both
 ``gym.make("CornRowTurn-v0")`` (after ``import lerobot_rowturn``) and
 ``gym.make("lerobot_rowturn:CornRowTurn-v0")`` work. LeRobot's env config lives in
-`lerobot_rowturn.lerobot_config`, imported by the plugin entry module `lerobot_env_rowturn`, so that
+`lerobot_rowturn.plugin.config`, imported by the plugin entry module `lerobot_env_rowturn`, so that
 using the env alone does not import torch.
 """
 
@@ -14,9 +14,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from gymnasium.envs.registration import register, registry  # noqa: E402
 
+from lerobot_rowturn.constants import MAX_EPISODE_STEPS  # noqa: E402
+
 ENV_ID = "CornRowTurn-v0"
-MAX_EPISODE_STEPS = 300
-"""30 s at 10 Hz: a skip-one turn at 0.5 m/s takes about 20 s."""
 
 if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="lerobot_rowturn.env:CornRowTurnEnv", max_episode_steps=MAX_EPISODE_STEPS)
+    register(
+        id=ENV_ID, entry_point="lerobot_rowturn.sim.env:CornRowTurnEnv", max_episode_steps=MAX_EPISODE_STEPS
+    )

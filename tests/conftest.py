@@ -6,7 +6,7 @@ import av
 import pytest
 from hub_server import HubServer
 
-from lerobot_rowturn.episodes import VERBOSE_ENV
+from lerobot_rowturn.data.episodes import VERBOSE_ENV
 
 # FFmpeg's own log stays at errors in tests and in the worker processes they start, whatever the shell sets.
 os.environ.pop(VERBOSE_ENV, None)

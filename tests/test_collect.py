@@ -11,9 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_rowturn import collect
-from lerobot_rowturn.cli import main
-from lerobot_rowturn.episodes import list_episodes, read_episode
+from lerobot_rowturn.cli import collect, main
+from lerobot_rowturn.data.episodes import list_episodes, read_episode
 
 OPTIONS = [
     "--initial-condition",
@@ -147,6 +146,7 @@ def test_damaged_episodes_on_disk_are_moved_aside_and_collected_again(collected,
 FFMPEG_LOG = ("[libx264 @", "Auto-inserting", "moov atom")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("verbose", [False, True])
 def test_converting_prints_ffmpeg_log_only_with_verbose(collected, tmp_path, verbose):
     out, _ = collected
@@ -194,6 +194,7 @@ def _group_alive(pgid: int) -> bool:
     return False
 
 
+@pytest.mark.slow
 def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
     out = tmp_path / "raw"
     argv = [

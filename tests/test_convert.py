@@ -20,9 +20,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lerobot_rowturn import convert as convert_stage
-from lerobot_rowturn.convert import EXTRAS, SIDECAR, convert
-from lerobot_rowturn.episodes import CAMERAS, EpisodeError, _alive, list_episodes, read_episode
+from lerobot_rowturn.cli import convert as convert_stage
+from lerobot_rowturn.constants import CAMERAS
+from lerobot_rowturn.data import convert as converter
+from lerobot_rowturn.data.convert import convert
+from lerobot_rowturn.data.episodes import EpisodeError, _alive, list_episodes, read_episode
+from lerobot_rowturn.data.schema import EXTRAS, SIDECAR
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -42,7 +45,7 @@ class Cruise:
         self.t = 0
 
     def act(self, obs, info):
-        from lerobot_rowturn.recording import Decision
+        from lerobot_rowturn.experts.controller import Decision
 
         seg = "crash" if self.t in self.crash else "normal"
         self.t += 1
@@ -53,8 +56,8 @@ class Cruise:
 def raw(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """mpc: 3 episodes of 20 frames (seed 1 has crash frames 5-7); teleop: 2 of 16; small: 1 at 40x56;
     full: 1 of 8 with every state feature."""
-    from lerobot_rowturn.env import STATE_FEATURES, CornRowTurnEnv
-    from lerobot_rowturn.recording import run_episode
+    from lerobot_rowturn.data.recording import run_episode
+    from lerobot_rowturn.sim.env import STATE_FEATURES, CornRowTurnEnv
 
     base = tmp_path_factory.mktemp("raw")
     env = CornRowTurnEnv(image_height=H, image_width=W)
@@ -269,6 +272,7 @@ def test_rerun_refuses_then_overwrite_and_append(raw: dict[str, Path], tmp_path:
     assert _open(root).meta.total_episodes == 5
 
 
+@pytest.mark.slow
 def test_cli_stage_and_workers_match(mixed: tuple[Path, dict], raw: dict[str, Path], tmp_path: Path) -> None:
     parser = argparse.ArgumentParser()
     convert_stage.add_arguments(parser)
@@ -362,7 +366,7 @@ def test_crf_outside_the_codec_range_is_refused(
         in capsys.readouterr().err
     )
     assert list(tmp_path.iterdir()) == []
-    assert convert_stage.encoder_config(vcodec, allowed).crf == allowed
+    assert converter.encoder_config(vcodec, allowed).crf == allowed
 
 
 def _dead_pid() -> int:
@@ -383,13 +387,13 @@ def test_temporaries_of_dead_writers_are_cleaned_up(tmp_path: Path) -> None:
     stale, live = hidden(f".ds.tmp-{dead}-0123abcd"), hidden(f".ds.tmp-{os.getpid()}-0123abcd")
     moved = hidden(f".ds.old-{dead}-89abcdef")
     others = [hidden(f".ds2.tmp-{dead}-0123abcd"), hidden(f".ds.tmp-{dead}")]  # not ours / not our naming
-    convert_stage._remove_stale(root)
+    converter._remove_stale(root)
     assert not stale.exists() and live.exists() and all(p.exists() for p in others)
     # A dataset moved aside by a writer killed before the new one was in place is put back.
     assert not moved.exists() and (root / "meta" / "info.json").read_text() == moved.name
     # Once root is in place, a dead writer's old copy is garbage.
     moved = hidden(f".ds.old-{dead}-89abcdef")
-    convert_stage._remove_stale(root)
+    converter._remove_stale(root)
     assert not moved.exists() and (root / "meta" / "info.json").read_text() == f".ds.old-{dead}-89abcdef"
 
 
@@ -461,9 +465,9 @@ def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: 
     import mujoco
     from lerobot_rowturn.envs import ROBOT_XML
 
-    from lerobot_rowturn import cards
-    from lerobot_rowturn.env import GYRO_BIAS, ODOMETRY_SCALE_ERROR, STATE_FEATURES, CornRowTurnEnv
-    from lerobot_rowturn.mpc import MU, NU
+    from lerobot_rowturn.data import cards
+    from lerobot_rowturn.experts.mpc import MU, NU
+    from lerobot_rowturn.sim.env import GYRO_BIAS, ODOMETRY_SCALE_ERROR, STATE_FEATURES, CornRowTurnEnv
 
     root = tmp_path / "ds"
     convert([raw["full"]], "local/x", root, progress=False)
@@ -495,12 +499,14 @@ def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: 
 
     # The card is written without loading the simulator.
     code = (
-        "import sys, lerobot_rowturn.cards as c; c.state_docs(); c.camera_poses(); print(sorted(sys.modules))"
+        "import sys, lerobot_rowturn.data.cards as c; c.state_docs(); c.camera_poses();"
+        " print(sorted(sys.modules))"
     )
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "'mujoco'" not in loaded and "'casadi'" not in loaded
 
 
+@pytest.mark.slow
 def test_lerobot_train_two_steps(mixed: tuple[Path, dict], tmp_path: Path) -> None:
     out = tmp_path / "train"
     cmd = [

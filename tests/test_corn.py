@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_rowturn import corn
+from lerobot_rowturn.sim import corn
 
 VARIETY = corn.VARIETIES[0]
 

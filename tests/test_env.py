@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lerobot_rowturn
-from lerobot_rowturn.env import CornRowTurnEnv
+from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 SMALL = {"image_height": 48, "image_width": 64}
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lerobot_rowturn.field import PRESETS, FieldConfig, generate_field, make_field_config
+from lerobot_rowturn.sim.field import PRESETS, FieldConfig, generate_field, make_field_config
 
 
 def fields(preset: str, n: int, **overrides):

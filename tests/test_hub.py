@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 CAMERAS = ("front", "left", "right")
@@ -101,7 +102,7 @@ def _build(root: str, readme: str | None = None) -> dict:
 
 
 def _push(root: str, repo_id: str, **kwargs: Any) -> dict:
-    from lerobot_rowturn.hub import HubPushError, push_dataset
+    from lerobot_rowturn.data.hub import HubPushError, push_dataset
 
     try:
         return {"url": push_dataset(Path(root), repo_id, **kwargs)}
@@ -251,6 +252,7 @@ def http_status(url: str) -> int:
         return err.code
 
 
+@pytest.mark.slow
 def test_push_and_download_round_trip(hub_server, tmp_path: Path) -> None:
     repo_id, root, npz = "rowturn/corn_demo", tmp_path / "ds", tmp_path / "frames.npz"
     build, push, refs, download = run_child(
@@ -294,6 +296,7 @@ def test_push_and_download_round_trip(hub_server, tmp_path: Path) -> None:
     assert_matches_source(npz)
 
 
+@pytest.mark.slow
 def test_wrong_token_is_reported_redacted_and_retry_succeeds(hub_server, tmp_path: Path) -> None:
     repo_id, root, wrong = "rowturn/corn_auth", tmp_path / "ds", "not-the-right-token-0451"
     hub_server.fail_requests("POST", r"^/api/repos/create$", [500], f"backend trouble for {hub_server.token}")
@@ -320,6 +323,7 @@ def test_wrong_token_is_reported_redacted_and_retry_succeeds(hub_server, tmp_pat
     assert refs["tags"]["v3.0"] == refs["branches"]["main"]
 
 
+@pytest.mark.slow
 def test_failed_commits_leave_no_tag_and_retry_completes(hub_server, tmp_path: Path) -> None:
     repo_id, root = "rowturn/corn_retry", tmp_path / "ds"
     # 1st push: the data commit fails. 2nd push: data lands, the card commit fails. 3rd push: all good.
@@ -358,6 +362,7 @@ def test_failed_commits_leave_no_tag_and_retry_completes(hub_server, tmp_path: P
     assert "- LeRobot\n" in card and "meta/info.json" in card
 
 
+@pytest.mark.slow
 def test_private_repo_on_branch(hub_server, tmp_path: Path) -> None:
     repo_id, root, npz = "rowturn/corn_private", tmp_path / "ds", tmp_path / "frames.npz"
     _, push, refs, download = run_child(
@@ -382,6 +387,7 @@ def test_private_repo_on_branch(hub_server, tmp_path: Path) -> None:
     assert_matches_source(npz)
 
 
+@pytest.mark.slow
 def test_server_checks_uploads_and_auth(hub_server) -> None:
     import httpx
 
@@ -438,6 +444,7 @@ if __name__ == "__main__":
     _child(sys.argv[1])
 
 
+@pytest.mark.slow
 def test_rowturn_push_command(hub_server, tmp_path: Path) -> None:
     root = str(tmp_path / "ds")
     _, pushed, refs = run_child(

@@ -20,11 +20,11 @@ from lerobot.envs.utils import env_to_policy_features, preprocess_observation  #
 from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
 from lerobot.utils.import_utils import register_third_party_plugins  # noqa: E402
 
-from lerobot_rowturn import evaluate  # noqa: E402
-from lerobot_rowturn.env import CornRowTurnEnv  # noqa: E402
-from lerobot_rowturn.lerobot_config import CornRowTurnEnvConfig, policy_config_path  # noqa: E402
-from lerobot_rowturn.metrics import read_jsonl  # noqa: E402
-from lerobot_rowturn.plots import birdseye_figure, load_demonstrations, tracks_from_records  # noqa: E402
+from lerobot_rowturn.cli import evaluate  # noqa: E402
+from lerobot_rowturn.evaluation.metrics import read_jsonl  # noqa: E402
+from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records  # noqa: E402
+from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig, policy_config_path  # noqa: E402
+from lerobot_rowturn.sim.env import CornRowTurnEnv  # noqa: E402
 
 H, W = 48, 64
 SMALL = {"image_height": H, "image_width": W}
@@ -168,6 +168,7 @@ def _valid(records: list[dict], n: int) -> None:
         assert r["path_length_m"] >= 0 and r["steps"] >= 1 and len(r["trajectory"]) == r["steps"] + 1
 
 
+@pytest.mark.slow
 def test_train_and_in_training_eval(checkpoint):
     model, metrics = checkpoint
     config = json.loads((model / "config.json").read_text())
@@ -176,6 +177,7 @@ def test_train_and_in_training_eval(checkpoint):
     _valid(read_jsonl(metrics), 2)
 
 
+@pytest.mark.slow
 def test_stock_lerobot_eval(checkpoint, tmp_path):
     model, _ = checkpoint
     metrics = tmp_path / "eval_metrics.jsonl"
@@ -208,6 +210,7 @@ def _rowturn_eval(argv: list[str]) -> dict:
     return evaluate.run(parser.parse_args(argv))
 
 
+@pytest.mark.slow
 def test_rowturn_eval_policy(checkpoint, tmp_path):
     model, _ = checkpoint
     argv = [
@@ -228,7 +231,9 @@ def test_rowturn_eval_policy(checkpoint, tmp_path):
 
 
 def test_rowturn_eval_mpc_expert(tmp_path):
-    pytest.importorskip("lerobot_rowturn.mpc", reason="the MPC expert (lerobot_rowturn.mpc) is not there yet")
+    pytest.importorskip(
+        "lerobot_rowturn.experts.mpc", reason="the MPC expert (lerobot_rowturn.experts.mpc) is not there yet"
+    )
     summary = _rowturn_eval(
         [
             "--expert=mpc",
@@ -251,7 +256,8 @@ def test_plots_demos_beside_rollouts(tmp_path):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from lerobot_rowturn.recording import Decision, run_episode
+    from lerobot_rowturn.data.recording import run_episode
+    from lerobot_rowturn.experts.controller import Decision
 
     class Weave:
         stop_reason = None

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from lerobot_rowturn.metrics import (
+from lerobot_rowturn.evaluation.metrics import (
     aggregate,
     episode_metrics,
     field_from_record,
@@ -13,7 +13,7 @@ from lerobot_rowturn.metrics import (
     read_jsonl,
     wilson_interval,
 )
-from lerobot_rowturn.task import Task
+from lerobot_rowturn.sim.task import Task
 
 # Five rows 1 m apart ending at x = 5, one cross row at x = 7; lane centres at y = 0.5, 1.5, 2.5, 3.5.
 FIELD = field_from_record(

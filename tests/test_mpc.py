@@ -1,14 +1,14 @@
 import numpy as np
 import pytest
 
-from lerobot_rowturn import mpc
-from lerobot_rowturn.env import CornRowTurnEnv
-from lerobot_rowturn.field import generate_field, make_field_config
-from lerobot_rowturn.identify import identify
-from lerobot_rowturn.mpc import MU, NU, MPCController, PathTracker, SolveResult
-from lerobot_rowturn.planner import plan_turn
-from lerobot_rowturn.recording import run_episode
-from lerobot_rowturn.task import Task
+from lerobot_rowturn.data.recording import run_episode
+from lerobot_rowturn.experts import mpc
+from lerobot_rowturn.experts.identify import identify
+from lerobot_rowturn.experts.mpc import MU, NU, MPCController, PathTracker, SolveResult
+from lerobot_rowturn.experts.planner import plan_turn
+from lerobot_rowturn.sim.env import CornRowTurnEnv
+from lerobot_rowturn.sim.field import generate_field, make_field_config
+from lerobot_rowturn.sim.task import Task
 
 
 def test_cached_gains_match_a_fresh_identification():
@@ -41,6 +41,7 @@ def _max_deviation(trajectory: np.ndarray, path_xy: np.ndarray) -> float:
     return float(np.sqrt(((trajectory[:, None, :2] - path_xy[None]) ** 2).sum(-1)).min(1).max())
 
 
+@pytest.mark.slow
 def test_succeeds_in_the_env_on_seeded_episodes():
     env = CornRowTurnEnv(image_height=16, image_width=16, camera_noise=False, rows_to_skip=(1, 2))
     cases = [(7, "left", "row_end"), (8, "right", "in_row"), (9, "right", "row_end")]

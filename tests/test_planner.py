@@ -1,8 +1,7 @@
 import numpy as np
 import pytest
 
-from lerobot_rowturn.field import generate_field, make_field_config
-from lerobot_rowturn.planner import (
+from lerobot_rowturn.experts.planner import (
     CROSS_ROW_CLEARANCE,
     KINDS,
     SAMPLE_SPACING,
@@ -10,7 +9,8 @@ from lerobot_rowturn.planner import (
     min_turn_radius,
     plan_turn,
 )
-from lerobot_rowturn.task import Task, valid_start_lanes
+from lerobot_rowturn.sim.field import generate_field, make_field_config
+from lerobot_rowturn.sim.task import Task, valid_start_lanes
 
 MARGIN = 0.03
 """Smallest gap (m) any path keeps between the robot's footprint and any stalk."""

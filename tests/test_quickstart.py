@@ -8,18 +8,25 @@ from pathlib import Path
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.evaluate import _env_config
-from lerobot_rowturn.lerobot_config import BOTH
-from lerobot_rowturn.quickstart import train_command
+from lerobot_rowturn.cli.evaluate import _env_config
+from lerobot_rowturn.cli.quickstart import train_command
+from lerobot_rowturn.plugin.config import BOTH
 
 SMALL = ["--mpc-episodes", "2", "--teleop-episodes", "1", "--train-steps", "2", "--eval-episodes", "1"]
 
 
+@pytest.mark.slow
 def test_quickstart_runs_every_stage_and_reuses_them(tmp_path, capsys):
     out = tmp_path / "qs"
     assert main(["quickstart", "--out", str(out), *SMALL]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert summary["episodes"] == 1 and 0.0 <= summary["policy_success_rate"] <= 1.0
+    stages = {
+        name: json.loads((out / "stages" / f"{name}.json").read_text())
+        for name in ("eval_policy", "eval_mpc")
+    }
+    assert summary["episodes"] == 1 and summary["policy_success_rate"] in (0.0, 1.0)  # one episode
+    assert summary["policy_success_rate"] == stages["eval_policy"]["success_rate"]
+    assert summary["mpc_success_rate"] == stages["eval_mpc"]["success_rate"]
     assert summary["dataset_episodes"] >= 2 and summary["mpc_demo_success_rate"] == 1.0
     report = (out / "REPORT.md").read_text()
     assert (

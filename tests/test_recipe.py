@@ -6,7 +6,7 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.recipe import EVAL_SEED, TRAIN_SEEDS
+from lerobot_rowturn.cli.recipe import EVAL_SEED, TRAIN_SEEDS
 
 
 def _recipe(argv):

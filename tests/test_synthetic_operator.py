@@ -7,10 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lerobot_rowturn.env import CornRowTurnEnv
-from lerobot_rowturn.episodes import SEGMENTS, read_episode
-from lerobot_rowturn.recording import run_episode
-from lerobot_rowturn.synthetic_operator import SOURCE, SyntheticOperator, SyntheticOperatorConfig, crash_stats
+from lerobot_rowturn.constants import SEGMENTS
+from lerobot_rowturn.data.episodes import crash_stats, read_episode
+from lerobot_rowturn.data.recording import run_episode
+from lerobot_rowturn.experts.synthetic_operator import (
+    SOURCE,
+    SyntheticOperator,
+    SyntheticOperatorConfig,
+)
+from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 GLITCH = 1.0
 """rad/s: a one-frame omega excursion beyond this is a glitch (the MPC's spike test uses the same bound)."""
@@ -84,7 +89,7 @@ def test_recorded_episode_is_labelled_and_counted(env, tmp_path):
     crash = segment == SEGMENTS["crash"]
     assert crash.any() and ep.steps["in_contact"][crash].any()
     assert np.diff(ep.steps["contacts"])[crash[1:]].sum() >= 1  # a contact onset inside the crash
-    stats = crash_stats(tmp_path)
+    stats = crash_stats(tmp_path, SOURCE)
     assert stats["crash_rate"] == 1.0
     assert stats["recovery_rate"] == (1.0 if outcome["success"] and operator.recoveries else 0.0)
 
@@ -107,6 +112,7 @@ def test_the_glitch_check_tells_a_lone_frame_from_on_off_steering():
     assert one_frame_glitches(np.array([0.0, 0.0, 5.0, -3.0, -3.0])).tolist() == [2]  # a one-frame level
 
 
+@pytest.mark.slow
 def test_recorded_crash_episodes_hold_no_one_frame_glitch(env, tmp_path):
     """Veer, push, pause, back-out, straightening and realignment each last two steps or more, and the
     tracking steers through the stick's lag: no recorded omega command is a lone spike."""
@@ -158,7 +164,7 @@ def test_default_task_mix_succeeds_and_recovers_from_crashes(tmp_path):
         assert len(glitches) == 0, (seed, glitches)
     env.close()
     success = np.mean([o["success"] for o in outcomes])
-    stats = crash_stats(tmp_path, list(seeds))
+    stats = crash_stats(tmp_path, SOURCE, list(seeds))
     terminations = [o["termination"] for o in outcomes]
     assert success >= 0.9, (success, terminations)
     assert stats["recovery_rate"] >= 0.3, stats

@@ -12,15 +12,15 @@ import pygame
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.env import CornRowTurnEnv
-from lerobot_rowturn.episodes import list_episodes, read_episode
-from lerobot_rowturn.teleop import (
+from lerobot_rowturn.cli.teleop import (
     GamepadDriver,
     KeyboardDriver,
     TeleopSession,
     require_display,
     window_size,
 )
+from lerobot_rowturn.data.episodes import list_episodes, read_episode
+from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 
 class ScriptedClock:

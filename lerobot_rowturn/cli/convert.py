@@ -1,0 +1,85 @@
+"""Convert raw episodes into one LeRobotDataset v3.0 (`lerobot_rowturn.data.convert`), with its card.
+
+Every dataset frame carries ``observation.images.{front,left,right}`` (video), ``observation.state``,
+``action``, the episode's task string and the privileged ``info.*`` extras; per-episode metadata goes to
+``meta/rowturn_episodes.jsonl``. A failed run leaves ``--root`` as it was; only a dataset this converter
+wrote is ever replaced or appended to.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+from typing import Any
+
+from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
+from lerobot_rowturn.data.episodes import SOURCES
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("raw_dirs", nargs="+", metavar="RAW_DIR", type=Path, help="folders of raw episodes")
+    parser.add_argument("--repo-id", required=True, help="dataset repo id, ORG/NAME")
+    parser.add_argument("--root", required=True, type=Path, help="where the dataset is written")
+    parser.add_argument("--only-success", action="store_true", help="keep successful episodes only")
+    parser.add_argument(
+        "--crash-segments",
+        choices=("keep", "drop"),
+        default="keep",
+        help="drop: remove crash frames, splitting an episode into one dataset episode per remaining run",
+    )
+    parser.add_argument("--sources", help=f"comma-separated sources to keep, of {','.join(SOURCES)}")
+    parser.add_argument(
+        "--vcodec", choices=VCODECS, help="video codec (default: h264, or the dataset's own with --append)"
+    )
+    parser.add_argument("--crf", type=int, help=f"video quality, lower is better (default: {DEFAULT_CRF})")
+    parser.add_argument(
+        "--workers", type=int, default=1, help="convert in this many processes, then merge the shards"
+    )
+    existing = parser.add_mutually_exclusive_group()
+    existing.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --root")
+    existing.add_argument("--append", action="store_true", help="add episodes to the dataset at --root")
+    parser.add_argument("--skip-bad", action="store_true", help="skip bad raw episodes and report them")
+    parser.add_argument("--push", action="store_true", help="push to the Hub after converting")
+    parser.add_argument("--private", action="store_true", help="create the Hub repo private (with --push)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _command_line(args: argparse.Namespace) -> str:
+    parts = [
+        "rowturn",
+        "convert",
+        *map(str, args.raw_dirs),
+        f"--repo-id={args.repo_id}",
+        f"--root={args.root}",
+    ]
+    parts += [
+        f"--crash-segments={args.crash_segments}",
+        f"--workers={args.workers}",
+    ]
+    parts += [
+        f"--{k}={getattr(args, k)}" for k in ("sources", "vcodec", "crf") if getattr(args, k) is not None
+    ]
+    flags = ("only_success", "overwrite", "append", "skip_bad", "push", "private")
+    parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
+    return shlex.join(parts)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    return convert(
+        args.raw_dirs,
+        args.repo_id,
+        args.root,
+        only_success=args.only_success,
+        crash_segments=args.crash_segments,
+        sources=args.sources.split(",") if args.sources else None,
+        vcodec=args.vcodec,
+        crf=args.crf,
+        workers=args.workers,
+        mode="overwrite" if args.overwrite else "append" if args.append else "create",
+        skip_bad=args.skip_bad,
+        push=args.push,
+        private=args.private,
+        progress=not args.no_progress,
+        command=_command_line(args),
+    )

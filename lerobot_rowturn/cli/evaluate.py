@@ -1,0 +1,218 @@
+"""Evaluate a trained LeRobot policy or an expert on CornRowTurn-v0 and report row-skip metrics.
+
+``--policy.path=DIR`` runs stock ``lerobot-eval`` on the checkpoint (``--env.type=cornrowturn``, image size
+from the checkpoint) and reads the metrics JSON lines its envs write; ``--expert=NAME`` runs an expert
+from ``rowturn collect``'s registry in this process, through the same metrics wrapper. Episode ``k``
+uses seed ``seed + k``. Writes to ``--out``: ``episodes.jsonl`` (one line per episode, with its poses),
+``metrics.json``, ``metrics.md``, ``birdseye.png`` (with ``--demos`` next to the rollouts) and, for a
+policy, lerobot-eval's own output under ``lerobot_eval/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+from typing import Any
+
+from lerobot_rowturn.cli import options
+from lerobot_rowturn.constants import IMAGE_SIZE, MAX_EPISODE_STEPS
+from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
+
+EPISODES_FILE = "episodes.jsonl"
+
+
+def _random_alias(text: str) -> str:
+    """``both`` (the older name, and the LeRobot env config's) means ``random``: drawn per episode."""
+    return "random" if text == "both" else text
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    who = parser.add_mutually_exclusive_group(required=True)
+    who.add_argument("--policy.path", dest="policy_path", type=Path, help="a LeRobot pretrained_model folder")
+    who.add_argument("--expert", choices=sorted(EXPERTS), help="an expert from `rowturn collect`")
+    parser.add_argument("--episodes", type=int, default=10, help="number of evaluation episodes")
+    parser.add_argument(
+        "--seed", type=int, default=1000, help="episode k uses seed + k (lerobot-eval's default)"
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    options.add_task_arguments(
+        parser,
+        direction="left",
+        initial_condition=options.RANDOM,
+        value_type=_random_alias,
+        random_help=" (random: drawn per episode; both is an alias)",
+    )
+    parser.add_argument(
+        "--episode-length", type=int, default=MAX_EPISODE_STEPS, help="steps before the time limit"
+    )
+    parser.add_argument(
+        "--image-height", type=int, help=f"default: the checkpoint's, or {IMAGE_SIZE[0]} for an expert"
+    )
+    parser.add_argument(
+        "--image-width", type=int, help=f"default: the checkpoint's, or {IMAGE_SIZE[1]} for an expert"
+    )
+    parser.add_argument(
+        "--state-features",
+        type=lambda text: [v.strip() for v in text.split(",") if v.strip()],
+        help="what observation.state holds (default: the checkpoint's training env, else velocity)",
+    )
+    parser.add_argument("--batch-size", type=int, default=2, help="lerobot-eval's parallel envs")
+    parser.add_argument("--device", default="cpu", help="policy device (cpu, cuda)")
+    parser.add_argument(
+        "--demos", type=Path, help="raw episodes or a LeRobotDataset to plot beside the rollouts"
+    )
+
+
+def _env_config(
+    args: argparse.Namespace, height: int, width: int, metrics_path: Path | None, state: list[str]
+) -> Any:
+    from lerobot_rowturn.plugin.config import BOTH, CornRowTurnEnvConfig
+
+    return CornRowTurnEnvConfig(
+        state_features=state,
+        episode_length=args.episode_length,
+        preset=args.preset,
+        direction=BOTH if args.direction == "random" else args.direction,
+        rows_to_skip=args.rows_to_skip,
+        initial_condition=BOTH if args.initial_condition == "random" else args.initial_condition,
+        init_noise_scale=args.init_noise_scale,
+        image_height=height,
+        image_width=width,
+        metrics_path=None if metrics_path is None else str(metrics_path),
+    )
+
+
+def _checkpoint_image_size(policy_path: Path) -> tuple[int, int]:
+    config = json.loads((policy_path / "config.json").read_text())
+    shapes = [f["shape"] for f in config["input_features"].values() if f["type"] == "VISUAL"]
+    if not shapes:
+        raise ValueError(f"{policy_path}/config.json has no visual input features")
+    return int(shapes[0][1]), int(shapes[0][2])
+
+
+def _checkpoint_state_features(policy_path: Path) -> list[str]:
+    """The ``state_features`` of the env the checkpoint was trained with (the paper's if it names none)."""
+    from lerobot_rowturn.sim.env import PAPER_STATE
+
+    train = policy_path / "train_config.json"
+    env = json.loads(train.read_text()).get("env") or {} if train.is_file() else {}
+    return list(env.get("state_features") or PAPER_STATE)
+
+
+def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
+    """Run ``lerobot-eval`` on the checkpoint and return its episodes' metrics."""
+    from lerobot_rowturn.evaluation.metrics import read_jsonl
+
+    if not (args.policy_path / "config.json").is_file():
+        raise FileNotFoundError(f"no LeRobot checkpoint at {args.policy_path} (config.json missing)")
+    height, width = _checkpoint_image_size(args.policy_path)
+    state = args.state_features or _checkpoint_state_features(args.policy_path)
+    cfg = _env_config(
+        args, args.image_height or height, args.image_width or width, out / EPISODES_FILE, state
+    )
+    env_flags = {
+        "episode_length": cfg.episode_length,
+        "preset": cfg.preset,
+        "direction": cfg.direction,
+        "rows_to_skip": cfg.rows_to_skip,
+        "initial_condition": cfg.initial_condition,
+        "init_noise_scale": cfg.init_noise_scale,
+        "image_height": cfg.image_height,
+        "image_width": cfg.image_width,
+        "state_features": "[" + ",".join(cfg.state_features) + "]",
+        "metrics_path": cfg.metrics_path,
+    }
+    command = [
+        sys.executable,
+        "-m",
+        "lerobot.scripts.lerobot_eval",
+        f"--policy.path={args.policy_path}",
+        f"--policy.device={args.device}",
+        "--env.type=cornrowturn",
+        *(f"--env.{k}={v}" for k, v in env_flags.items()),
+        f"--eval.n_episodes={args.episodes}",
+        f"--eval.batch_size={min(args.batch_size, args.episodes)}",
+        f"--seed={args.seed}",
+        f"--output_dir={out / 'lerobot_eval'}",
+    ]
+    log = out / "lerobot_eval.log"
+    with open(log, "w") as f:
+        done = subprocess.run(command, stdout=f, stderr=subprocess.STDOUT, check=False)
+    if done.returncode:
+        tail = "\n".join(log.read_text().splitlines()[-15:])
+        raise ValueError(f"lerobot-eval failed (exit {done.returncode}); see {log}:\n{tail}")
+    return read_jsonl(out / EPISODES_FILE, start_seed=args.seed, n_episodes=args.episodes)
+
+
+def run_expert(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
+    """Roll the expert out episode by episode through `EpisodeMetricsLogger`."""
+    import gymnasium as gym
+    import numpy as np
+
+    from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
+
+    expert, expert_options = EXPERTS[args.expert], ExpertOptions()
+    from lerobot_rowturn.sim.env import PAPER_STATE
+
+    state = args.state_features or list(PAPER_STATE)
+    cfg = _env_config(
+        args, args.image_height or IMAGE_SIZE[0], args.image_width or IMAGE_SIZE[1], None, state
+    )
+    kwargs = {**cfg.gym_kwargs, "render_mode": None}
+    env = gym.make(cfg.gym_id, disable_env_checker=True, **kwargs)
+    env = EpisodeMetricsLogger(env, out / EPISODES_FILE, run_id=uuid.uuid4().hex[:12])
+    records = []
+    try:
+        for k in range(args.episodes):
+            seed = args.seed + k
+            obs, info = env.reset(seed=seed)
+            controller = expert.factory(seed, expert_options)
+            controller.reset(env.unwrapped)
+            while True:
+                decision = controller.act(obs, info)
+                if decision is None:
+                    stopped = {**info, "termination": controller.stop_reason or "controller_stopped"}
+                    env.finish(stopped)
+                    break
+                command = decision.action if decision.command is None else decision.command
+                obs, _, terminated, truncated, info = env.step(np.asarray(command, np.float32))
+                if terminated or truncated:
+                    break
+            records.append(env.last_record)
+    finally:
+        env.close()
+    return records
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from lerobot_rowturn.evaluation.metrics import aggregate, markdown_table
+    from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records
+
+    if args.episodes < 1:
+        raise ValueError("--episodes must be >= 1")
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / EPISODES_FILE).unlink(missing_ok=True)
+    episodes = run_policy(args, out) if args.policy_path else run_expert(args, out)
+    if len(episodes) != args.episodes:
+        raise ValueError(f"expected {args.episodes} episodes in {out / EPISODES_FILE}, found {len(episodes)}")
+    who = f"policy {args.policy_path}" if args.policy_path else f"expert {args.expert}"
+    metrics = {"evaluated": who, "seed": args.seed, **aggregate(episodes)}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    (out / "metrics.md").write_text(markdown_table(metrics, title=f"CornRowTurn-v0: {who}"))
+    panels = {"demonstrations": load_demonstrations(args.demos) if args.demos else [], "evaluation": []}
+    panels["evaluation"] = tracks_from_records(episodes)
+    plot = birdseye_figure(panels, out / "birdseye.png")
+    overall = metrics["overall"]
+    return {
+        "episodes": overall["episodes"],
+        "success_rate": overall["success_rate"],
+        "success_ci95": overall["success_ci95"],
+        "wrong_lane_rate": overall["wrong_lane_rate"],
+        "metrics": str(out / "metrics.json"),
+        "plot": str(plot),
+    }

@@ -1,0 +1,128 @@
+"""The flags that several stages take, with their defaults in one place, and what they build."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from lerobot_rowturn.constants import IMAGE_SIZE
+from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
+
+RANDOM = "random"
+"""The value of ``--direction`` and ``--initial-condition`` that draws one per episode."""
+DIRECTIONS = ("left", "right")
+INITIAL_CONDITIONS = ("in_row", "row_end")
+
+
+def int_choices(text: str) -> tuple[int, ...]:
+    """``"1,2"`` -> ``(1, 2)``: a value or a list to draw from."""
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(
+            f"expected an integer or a comma-separated list, got {text!r}"
+        ) from e
+
+
+def names(text: str) -> tuple[str, ...]:
+    """``"velocity,goal"`` -> ``("velocity", "goal")``."""
+    return tuple(v.strip() for v in text.split(",") if v.strip())
+
+
+def add_task_arguments(
+    parser: argparse.ArgumentParser,
+    *,
+    direction: str,
+    initial_condition: str,
+    rows_to_skip: Any = 1,
+    rows_to_skip_type: Any = None,
+    value_type: Any = None,
+    random_help: str = "",
+) -> None:
+    """``--preset``, ``--direction``, ``--rows-to-skip``, ``--initial-condition``, ``--init-noise-scale``;
+    each stage picks its defaults. ``rows_to_skip_type`` None takes one of 0..3."""
+    parser.add_argument("--preset", default="default", help="field preset (default, paper)")
+    parser.add_argument(
+        "--direction",
+        type=value_type,
+        choices=(*DIRECTIONS, RANDOM),
+        default=direction,
+        help="turn side" + random_help,
+    )
+    if rows_to_skip_type is None:
+        parser.add_argument(
+            "--rows-to-skip", type=int, choices=(0, 1, 2, 3), default=rows_to_skip, help="rows to skip"
+        )
+    else:
+        parser.add_argument(
+            "--rows-to-skip", type=rows_to_skip_type, default=rows_to_skip, help="a value or e.g. 1,2"
+        )
+    parser.add_argument(
+        "--initial-condition",
+        type=value_type,
+        choices=(*INITIAL_CONDITIONS, RANDOM),
+        default=initial_condition,
+        help="start pose" + random_help,
+    )
+    parser.add_argument("--init-noise-scale", type=float, default=1.0, help="widens the initial pose noise")
+
+
+def add_image_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--image-height`` and ``--image-width``, defaulting to `constants.IMAGE_SIZE`."""
+    height, width = IMAGE_SIZE
+    parser.add_argument("--image-height", type=int, default=height, help="camera image height (pixels)")
+    parser.add_argument("--image-width", type=int, default=width, help="camera image width (pixels)")
+
+
+def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
+    """``--state-features``, shared by ``collect`` and ``teleop``."""
+    parser.add_argument(
+        "--state-features",
+        type=names,
+        default=("velocity",),
+        help="what the observation's state holds, comma-separated from velocity,heading,displacement,goal "
+        "(velocity alone is the paper's [v, omega]; see CornRowTurnEnv.STATE_FEATURES)",
+    )
+
+
+def add_expert_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--expert`` and the experts' settings (`registry.ExpertOptions`, whose defaults they take)."""
+    defaults = ExpertOptions()
+    parser.add_argument("--expert", choices=sorted(EXPERTS), default="mpc", help="demonstration source")
+    parser.add_argument(
+        "--perturb",
+        choices=("off", "dart"),
+        default=defaults.perturb,
+        help="MPC: DART-style noise on executed commands",
+    )
+    parser.add_argument(
+        "--dart-scale", type=float, default=defaults.dart_scale, help="MPC: scales the DART noise"
+    )
+    parser.add_argument(
+        "--crash-rate",
+        type=float,
+        default=defaults.crash_rate,
+        help="synthetic-teleop: share of episodes with a crash",
+    )
+    parser.add_argument(
+        "--planner", choices=("smooth", "ellipse"), default=defaults.planner, help="MPC turn shape"
+    )
+
+
+def drawn(value: Any, choices: tuple[str, ...]) -> Any:
+    """``random`` as the env's list to draw from, anything else as is."""
+    return choices if value == RANDOM else value
+
+
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """`CornRowTurnEnv` keywords from the task, image and state options (``collect`` and ``teleop``)."""
+    return {
+        "preset": args.preset,
+        "direction": drawn(args.direction, DIRECTIONS),
+        "rows_to_skip": args.rows_to_skip,
+        "initial_condition": drawn(args.initial_condition, INITIAL_CONDITIONS),
+        "init_noise_scale": args.init_noise_scale,
+        "image_height": args.image_height,
+        "image_width": args.image_width,
+        "state_features": args.state_features,
+    }

@@ -1,0 +1,244 @@
+"""Reproduce the CPU recipe from nothing: a stock diffusion policy that turns, and its learning curve.
+
+Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations and MPC
+demonstrations with DART recovery noise (turn left, skip one row, both initial conditions, with the
+recipe's state features), one LeRobotDataset, the ``cpu-turn`` policy trained by stock ``lerobot-train``
+with a checkpoint every ``--save-freq`` steps, every checkpoint and the MPC evaluated by ``rowturn eval``
+on the same held-out seeds, and ``REPORT.md`` with the learning curve (``learning_curve.png``), the
+success per initial condition and the final policy's per-phase errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage
+
+RECIPE = "cpu-turn"
+TASK = ["--direction", "left", "--rows-to-skip", "1"]
+TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000}
+"""First seed of each demonstration source; held-out evaluation seeds must stay clear of these ranges."""
+EVAL_SEED = 5_000_000
+REPO_ID = "local/rowturn_cpu_turn"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, required=True, help="folder for every stage and the report")
+    parser.add_argument("--mpc-episodes", type=int, default=80, help="MPC demonstrations")
+    parser.add_argument(
+        "--dart-episodes", type=int, default=40, help="MPC demonstrations with DART recovery noise"
+    )
+    parser.add_argument(
+        "--teleop-episodes", type=int, default=0, help="synthetic-teleop crash-and-recover demonstrations"
+    )
+    parser.add_argument("--steps", type=int, help="training steps (default: the cpu-turn config's)")
+    parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
+    parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per checkpoint")
+    parser.add_argument(
+        "--eval-seed", type=int, default=EVAL_SEED, help="first held-out seed (episode k: seed + k)"
+    )
+    parser.add_argument(
+        "--eval-episode-length", type=int, default=300, help="evaluation steps before the time limit"
+    )
+    parser.add_argument("--workers", type=int, default=2, help="collection worker processes")
+    parser.add_argument("--device", default="cpu", help="training and policy-evaluation device")
+
+
+def _recipe_config() -> dict[str, Any]:
+    from lerobot_rowturn.plugin.config import policy_config_path
+
+    return json.loads(policy_config_path(RECIPE).read_text())
+
+
+def _check(args: argparse.Namespace) -> None:
+    counts = {"mpc": args.mpc_episodes, "dart": args.dart_episodes, "teleop": args.teleop_episodes}
+    if min(counts.values()) < 0 or args.mpc_episodes + args.dart_episodes + args.teleop_episodes < 1:
+        raise ValueError("episode counts must be >= 0 and at least one demonstration is needed")
+    for source, first in TRAIN_SEEDS.items():
+        if first <= args.eval_seed + args.eval_episodes - 1 and args.eval_seed <= first + counts[source] - 1:
+            raise ValueError(
+                f"--eval-seed {args.eval_seed} overlaps the {source} training seeds from {first}"
+            )
+    if args.eval_episodes < 1:
+        raise ValueError("--eval-episodes must be >= 1")
+    if (args.steps is not None and args.steps < 1) or (args.save_freq is not None and args.save_freq < 1):
+        raise ValueError("--steps and --save-freq must be >= 1")
+
+
+def _checkpoints(run_dir: Path) -> dict[int, Path]:
+    folders = sorted(p for p in (run_dir / "checkpoints").iterdir() if p.name.isdigit())
+    return {int(p.name): p / "pretrained_model" for p in folders}
+
+
+def learning_curve_figure(curve: list[dict[str, Any]], final: dict[str, Any], path: Path) -> Path:
+    """Success (95% Wilson interval) against training steps, overall and per initial condition, beside
+    the final policy's per-phase cross-track and heading errors."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 2]})
+    steps = np.array([c["step"] for c in curve])
+    rate = np.array([c["overall"]["success_rate"] for c in curve])
+    ci = np.array([c["overall"]["success_ci95"] for c in curve])
+    ax.errorbar(steps, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], fmt="o-", capsize=4, label="overall")
+    for init, style in (("in_row", "s--"), ("row_end", "^--")):
+        points = [(c["step"], c["by"][init]["success_rate"]) for c in curve if init in c["by"]]
+        if points:
+            ax.plot(*zip(*points, strict=True), style, alpha=0.7, label=init)
+    ax.set(xlabel="training steps", ylabel="success rate", ylim=(-0.03, 1.03), title="held-out success")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    phases = ("start_row", "turn", "target_row")
+    x = np.arange(len(phases))
+    for offset, (who, metrics) in zip((-0.2, 0.2), final.items(), strict=True):
+        values = [metrics.get(f"{p}_xte_mean_m_mean") or 0.0 for p in phases]
+        bx.bar(x + offset, values, 0.4, label=who)
+    bx.set_xticks(x, phases)
+    bx.set(ylabel="mean |cross-track error| (m)", title="per-phase error, final policy vs MPC")
+    bx.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _report(out: Path, stages: dict[str, Any], curve: list[dict[str, Any]], config: dict) -> Path:
+    final = curve[-1]
+    rows = []
+    for c in curve:
+        o, ci = c["overall"], c["overall"]["success_ci95"]
+        per_init = " | ".join(
+            f"{c['by'][i]['successes']}/{c['by'][i]['episodes']}" if i in c["by"] else "-"
+            for i in ("in_row", "row_end")
+        )
+        rows.append(
+            f"| {c['step']} | {o['successes']}/{o['episodes']} [{ci[0]:.2f}, {ci[1]:.2f}] | {per_init} |"
+        )
+    commands = [s["command"] for s in stages.values() if isinstance(s, dict) and s.get("command")]
+    lines = [
+        "# lerobot-rowturn CPU recipe report",
+        "",
+        f"Policy: stock LeRobot diffusion, `{RECIPE}` config, state `{config['env']['state_features']}`, "
+        f"{final['step']} steps. Held-out seeds from {stages['eval_seed']} ({final['episodes']} episodes), "
+        "turn left, skip 1 row, both initial conditions.",
+        "",
+        "![learning curve](learning_curve.png)",
+        "",
+        "| step | success [95% CI] | in_row | row_end |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+        "## Final policy",
+        "",
+        (out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
+        "",
+        f"![rollouts](eval/{final['step']:06d}/birdseye.png)",
+        "",
+        "## MPC expert on the same seeds",
+        "",
+        (out / "eval" / "mpc" / "metrics.md").read_text(),
+        "",
+        "## Commands, as run",
+        "",
+        "```bash",
+        *commands,
+        "```",
+        "",
+    ]
+    report = out / "REPORT.md"
+    report.write_text("\n".join(lines))
+    return report
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    _check(args)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    config = _recipe_config()
+    steps = args.steps or config["steps"]
+    save_freq = args.save_freq or config["save_freq"]
+    state = ",".join(config["env"]["state_features"])
+    stages: dict[str, Any] = {"eval_seed": args.eval_seed}
+    sources = (
+        ("mpc", "mpc", args.mpc_episodes, []),
+        ("dart", "mpc", args.dart_episodes, ["--perturb", "dart"]),
+        ("teleop", "synthetic-teleop", args.teleop_episodes, []),
+    )
+    raw_dirs = []
+    for name, expert, n, extra in sources:
+        if n == 0:
+            continue
+        raw = out / "raw" / name
+        argv = [
+            *("--expert", expert, "--episodes", str(n), "--seed", str(TRAIN_SEEDS[name])),
+            *("--out", str(raw), "--workers", str(args.workers), "--state-features", state, *TASK, *extra),
+        ]
+        stages[f"collect_{name}"] = stage(
+            out, f"collect_{name}", lambda argv=argv: run_rowturn("collect", argv)
+        )
+        raw_dirs.append(str(raw))
+    dataset = out / "dataset"
+    convert_argv = [*raw_dirs, "--repo-id", REPO_ID, "--root", str(dataset), "--crash-segments", "drop"]
+    stages["convert"] = stage(
+        out, "convert", lambda: run_rowturn("convert", [*convert_argv, "--overwrite", "--no-progress"])
+    )
+
+    from lerobot_rowturn.plugin.config import policy_config_path
+
+    run_dir = out / "train"
+    flags = [
+        f"--config_path={policy_config_path(RECIPE)}",
+        f"--dataset.repo_id={REPO_ID}",
+        f"--dataset.root={dataset}",
+        "--dataset.video_backend=pyav",
+        f"--policy.device={args.device}",
+        f"--steps={steps}",
+        f"--save_freq={save_freq}",
+    ]
+
+    def train() -> dict[str, Any]:
+        command = lerobot_train(run_dir, flags, out / "train.log", resume=True)
+        return {"checkpoint": str(last_checkpoint(run_dir)), "steps": steps, "command": " ".join(command)}
+
+    stages["train"] = stage(out, "train", train)
+    evaluate = [*TASK, "--initial-condition", "random", "--episodes", str(args.eval_episodes)]
+    evaluate += ["--episode-length", str(args.eval_episode_length)]
+    evaluate += ["--seed", str(args.eval_seed), "--demos", str(dataset)]
+    curve = []
+    for step, checkpoint in _checkpoints(run_dir).items():
+        folder = out / "eval" / f"{step:06d}"
+        argv = ["--policy.path", str(checkpoint), "--device", args.device, *evaluate, "--out", str(folder)]
+        stages[f"eval_{step:06d}"] = stage(
+            out, f"eval_{step:06d}", lambda argv=argv: run_rowturn("eval", argv)
+        )
+        metrics = json.loads((folder / "metrics.json").read_text())
+        by_init = metrics["by"]["initial_condition"]
+        curve.append(
+            {"step": step, "episodes": args.eval_episodes, "overall": metrics["overall"], "by": by_init}
+        )
+    mpc_argv = ["--expert", "mpc", *evaluate, "--state-features", state, "--out", str(out / "eval" / "mpc")]
+    stages["eval_mpc"] = stage(out, "eval_mpc", lambda: run_rowturn("eval", mpc_argv))
+    final = curve[-1]
+    mpc_metrics = json.loads((out / "eval" / "mpc" / "metrics.json").read_text())["overall"]
+    learning_curve_figure(curve, {"policy": final["overall"], "MPC": mpc_metrics}, out / "learning_curve.png")
+    (out / "learning_curve.json").write_text(json.dumps(curve, indent=2) + "\n")
+    report = _report(out, stages, curve, config)
+    return {
+        "report": str(report),
+        "checkpoint": stages["train"]["checkpoint"],
+        "success_rate": final["overall"]["success_rate"],
+        "success_ci95": final["overall"]["success_ci95"],
+        "success_by_initial_condition": {k: v["success_rate"] for k, v in final["by"].items()},
+        "mpc_success_rate": mpc_metrics["success_rate"],
+        "episodes": args.eval_episodes,
+        "steps": final["step"],
+        "minutes": round((time.perf_counter() - start) / 60, 2),
+    }

@@ -1,0 +1,102 @@
+"""The ``rowturn`` stages by name, and the building blocks of the multi-stage commands (``quickstart``,
+``recipe``): cached stages, in-process ``rowturn`` stages and stock ``lerobot-train`` runs that resume
+where they stopped.
+
+Each stage module defines ``add_arguments(parser)`` and ``run(args) -> dict``; it is imported by name
+here, so that a stage that runs other stages imports none of them, and ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+STAGES = {
+    "collect": "lerobot_rowturn.cli.collect",
+    "teleop": "lerobot_rowturn.cli.teleop",
+    "convert": "lerobot_rowturn.cli.convert",
+    "push": "lerobot_rowturn.cli.push",
+    "eval": "lerobot_rowturn.cli.evaluate",
+    "quickstart": "lerobot_rowturn.cli.quickstart",
+    "recipe": "lerobot_rowturn.cli.recipe",
+}
+
+
+def add_stage(sub: Any, name: str) -> None:
+    """Add stage ``name`` to the subparsers ``sub``, its module's docstring as its help."""
+    if importlib.util.find_spec(STAGES[name]) is None:
+        return
+    module = importlib.import_module(STAGES[name])
+    doc = (module.__doc__ or "").strip()
+    p = sub.add_parser(
+        name,
+        help=doc.splitlines()[0] if doc else None,
+        description=doc,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    module.add_arguments(p)
+    p.set_defaults(_run=module.run)
+
+
+def stage(out: Path, name: str, work: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """Run ``work`` unless an earlier run finished it; its summary is kept in ``stages/<name>.json``."""
+    done = out / "stages" / f"{name}.json"
+    if done.is_file():
+        print(f"[{out.name}] {name}: done earlier, reused", file=sys.stderr, flush=True)
+        return json.loads(done.read_text())
+    print(f"[{out.name}] {name} ...", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    summary = {**work(), "stage_seconds": round(time.perf_counter() - start, 1)}
+    done.parent.mkdir(parents=True, exist_ok=True)
+    done.write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def run_rowturn(name: str, argv: list[str]) -> dict[str, Any]:
+    """Run one ``rowturn`` stage in this process, exactly as the console script would; its summary gains
+    the pasteable ``command``."""
+    parser = argparse.ArgumentParser(prog="rowturn")
+    add_stage(parser.add_subparsers(dest="stage", required=True), name)
+    args = parser.parse_args([name, *argv])
+    return {**args._run(args), "command": shlex.join(["rowturn", name, *argv])}
+
+
+def lerobot_train_program() -> str:
+    """``lerobot-train`` beside this interpreter (the venv's, even when it is not on PATH)."""
+    beside = Path(sys.executable).with_name("lerobot-train")
+    return str(beside) if beside.is_file() else shutil.which("lerobot-train") or "lerobot-train"
+
+
+def last_checkpoint(run_dir: Path) -> Path:
+    return run_dir / "checkpoints" / "last" / "pretrained_model"
+
+
+def lerobot_train(run_dir: Path, flags: list[str], log: Path, *, resume: bool) -> list[str]:
+    """Run stock ``lerobot-train`` with ``flags`` into ``run_dir``; returns the command as run.
+
+    With ``resume`` and a checkpoint in ``run_dir``, training continues from it (``--resume=true``);
+    otherwise a half-finished ``run_dir`` is started again.
+    """
+    config = last_checkpoint(run_dir) / "train_config.json"
+    if resume and config.is_file():
+        command = [lerobot_train_program(), f"--config_path={config}", "--resume=true"]
+    else:
+        shutil.rmtree(run_dir, ignore_errors=True)
+        command = [lerobot_train_program(), *flags, f"--output_dir={run_dir}"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    with open(log, "a") as f:
+        result = subprocess.run(command, env=env, stdout=f, stderr=subprocess.STDOUT, check=False)
+    if result.returncode:
+        raise RuntimeError(f"lerobot-train failed (exit {result.returncode}); see {log}")
+    return command

@@ -1,0 +1,202 @@
+"""The dataset card (``README.md``) of a converted dataset, filled from its data with a Jinja2 template.
+
+The robot's parameters come from the episodes' metadata (`lerobot_rowturn.data.recording.episode_meta`);
+camera poses, sensor noise and model gains are read from the sources that define them (the robot's MJCF,
+the constants of `lerobot_rowturn.sim.env` and `lerobot_rowturn.experts.mpc`) without importing those
+modules, so that writing a card never loads the simulator.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import json
+import math
+import xml.etree.ElementTree as ET
+from collections import Counter
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import jinja2
+
+from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR
+from lerobot_rowturn.datasets_cards import CARDS_DIR
+from lerobot_rowturn.envs import ROBOT_XML
+
+TEMPLATE = CARDS_DIR / "cornrowturn.md"
+TAGS = ["LeRobot", "rowturn", "agriculture", "under-canopy", "row-turning", "mujoco", "simulation"]
+_DOCS = {name: doc for name, _, _, _, doc in EXTRAS.values()}
+
+
+@cache
+def source_values(module: str, cls: str | None = None) -> dict[str, Any]:
+    """The literal values in ``module``'s source, read without importing it: its module-level constants,
+    or with ``cls`` the literal keyword defaults of ``cls.__init__``."""
+    tree = ast.parse(Path(importlib.util.find_spec(module).origin).read_text())
+    if cls is None:
+        pairs = [
+            (node.targets[0] if isinstance(node, ast.Assign) else node.target, node.value)
+            for node in tree.body
+            if isinstance(node, ast.Assign | ast.AnnAssign) and node.value is not None
+        ]
+        pairs = [(target.id, value) for target, value in pairs if isinstance(target, ast.Name)]
+    else:
+        body = next(node.body for node in tree.body if isinstance(node, ast.ClassDef) and node.name == cls)
+        init = next(f for f in body if isinstance(f, ast.FunctionDef) and f.name == "__init__").args
+        pairs = [(a.arg, d) for a, d in zip(init.kwonlyargs, init.kw_defaults, strict=True) if d is not None]
+    values = {}
+    for name, node in pairs:
+        try:
+            values[name] = ast.literal_eval(node)
+        except ValueError:  # not a literal (a call, a name)
+            continue
+    return values
+
+
+def state_docs() -> dict[str, tuple[str, str]]:
+    """Unit and meaning of every ``observation.state`` entry the env can record (`env.STATE_FEATURES`)."""
+    env = source_values("lerobot_rowturn.sim.env")
+    v_std, omega_std = source_values("lerobot_rowturn.sim.env", "CornRowTurnEnv")["odometry_noise"]
+    return {
+        "v": ("m/s", f"measured forward speed: wheel odometry, white noise of std {v_std} m/s"),
+        "omega": ("rad/s", f"measured yaw rate: wheel odometry, white noise of std {omega_std} rad/s"),
+        "heading": (
+            "rad",
+            "IMU heading relative to the start row, unwrapped: the measured yaw rate integrated, with a"
+            f" per-episode gyro bias of std {env['GYRO_BIAS']} rad/s",
+        ),
+        "dx": (
+            "m",
+            "odometry displacement along the start row since reset, from the measured speed and heading"
+            f" with a per-episode scale error of std {100 * env['ODOMETRY_SCALE_ERROR']:g} %",
+        ),
+        "dy": ("m", "the same across the start row, positive to the left"),
+        "turn_sign": ("-", "the task: +1 turn left, -1 turn right"),
+        "rows_to_skip": ("-", "the task: rows to skip"),
+    }
+
+
+def camera_poses() -> list[dict[str, Any]]:
+    """Each camera of the robot's MJCF: its position and viewing direction in the robot frame."""
+    poses = []
+    for cam in ET.parse(ROBOT_XML).getroot().iter("camera"):
+        x, y = (list(map(float, cam.get("xyaxes").split()))[i : i + 3] for i in (0, 3))
+        view = [-(x[1] * y[2] - x[2] * y[1]), -(x[2] * y[0] - x[0] * y[2]), -(x[0] * y[1] - x[1] * y[0])]
+        poses.append(
+            {
+                "name": cam.get("name"),
+                "pos": ", ".join(cam.get("pos").split()),
+                "yaw": round(math.degrees(math.atan2(view[1], view[0]))),
+                "pitch": round(math.degrees(math.asin(view[2] / math.hypot(*view)))),
+            }
+        )
+    return poses
+
+
+def _ranges(seeds: list[int]) -> str:
+    """``[0, 1, 2, 5]`` -> ``"0-2, 5"``."""
+    if not seeds:
+        return "-"
+    seeds, spans = sorted(set(seeds)), []
+    start = prev = seeds[0]
+    for s in [*seeds[1:], None]:
+        if s is not None and s == prev + 1:
+            prev = s
+            continue
+        spans.append(f"{start}-{prev}" if prev > start else str(start))
+        if s is not None:
+            start = prev = s
+    return ", ".join(spans)
+
+
+def _size_category(frames: int) -> str:
+    for limit, name in (
+        (1_000, "n<1K"),
+        (10_000, "1K<n<10K"),
+        (100_000, "10K<n<100K"),
+        (1_000_000, "100K<n<1M"),
+    ):
+        if frames < limit:
+            return name
+    return "1M<n<10M"
+
+
+def _param(value: Any) -> str:
+    return " – ".join(map(str, value)) if isinstance(value, list) and len(value) == 2 else str(value)
+
+
+def card_context(root: Path, repo_id: str) -> dict[str, Any]:
+    """What the template needs, read from ``meta/info.json`` and the sidecar at ``root``."""
+    info = json.loads((root / "meta" / "info.json").read_text())
+    rows = [json.loads(line) for line in (root / SIDECAR).read_text().splitlines()]
+    raw = {(r["raw_path"], r["raw_episode"]): r for r in rows}.values()  # one per raw episode
+    sources = []
+    for name in sorted({r["source"] for r in rows}):
+        mine = [r for r in rows if r["source"] == name]
+        mine_raw = [r for r in raw if r["source"] == name]
+        sources.append(
+            {
+                "name": name,
+                "raw": len(mine_raw),
+                "episodes": len(mine),
+                "frames": sum(r["raw_frames"][1] - r["raw_frames"][0] for r in mine),
+                "success": sum(r["outcome"]["success"] for r in mine_raw) / len(mine_raw),
+                "seeds": _ranges([r["seed"] for r in mine_raw if r["seed"] is not None]),
+            }
+        )
+    presets = []
+    for name, n in Counter(r["field_preset"] for r in raw).most_common():
+        params = next(r["field_params"] for r in raw if r["field_preset"] == name) or {}
+        presets.append({"name": name, "episodes": n, "params": [(k, _param(v)) for k, v in params.items()]})
+    features = []
+    for name, ft in info["features"].items():
+        if name.startswith("observation.images."):
+            doc = MAIN_FEATURES["observation.images.<camera>"]
+        else:
+            doc = MAIN_FEATURES.get(name) or _DOCS.get(name) or "LeRobot bookkeeping"
+        names = ", ".join(ft["names"]) if isinstance(ft.get("names"), list) else "-"
+        features.append(
+            {"name": name, "dtype": ft["dtype"], "shape": tuple(ft["shape"]), "names": names, "doc": doc}
+        )
+    front = info["features"]["observation.images.front"]
+    docs, mpc = state_docs(), source_values("lerobot_rowturn.experts.mpc")
+    state = [(name, *docs[name]) for name in info["features"]["observation.state"]["names"]]
+    return {
+        "pretty_name": f"CornRowTurn demonstrations ({repo_id})",
+        "tags": TAGS,
+        "size_category": _size_category(info["total_frames"]),
+        "info": info,
+        "raw_total": len(raw),
+        "tasks": Counter(r["task_string"] for r in rows).most_common(),
+        "sources": sources,
+        "initial_conditions": sorted(Counter(r["initial_condition"] for r in raw).items()),
+        "terminations": sorted(Counter(r["outcome"]["termination"] for r in raw).items()),
+        "split_episodes": sum(1 for r in raw if r["part"][1] > 1),
+        "presets": presets,
+        "robot_type": info.get("robot_type"),
+        "robot": next((r["robot"] for r in raw if r.get("robot")), None),
+        "cameras": camera_poses(),
+        "image_shape": front["shape"],
+        "hfov": ", ".join(sorted({f"{r['camera_hfov_deg']:g}" for r in raw if r.get("camera_hfov_deg")}))
+        or "-",
+        "vcodec": (front.get("info") or {}).get("video.codec", "-"),
+        "features": features,
+        "state": state,
+        "odometry_noise": source_values("lerobot_rowturn.sim.env", "CornRowTurnEnv")["odometry_noise"],
+        "gains": {"mu": mpc["MU"], "nu": mpc["NU"]},
+        "commands": list(dict.fromkeys(r["converted_by"] for r in rows)),
+    }
+
+
+def render_card(root: Path, repo_id: str) -> str:
+    """The card text for the dataset at ``root``."""
+    template = jinja2.Environment(undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    return template.from_string(TEMPLATE.read_text()).render(**card_context(Path(root), repo_id))
+
+
+def write_card(root: Path, repo_id: str) -> Path:
+    """Write the card as ``README.md`` at ``root`` and return its path."""
+    path = Path(root) / "README.md"
+    path.write_text(render_card(root, repo_id))
+    return path

@@ -1,0 +1,589 @@
+"""Convert raw episodes into one LeRobotDataset v3.0: three camera videos, state, action, task and extras.
+
+Every dataset frame carries ``observation.images.{front,left,right}`` (video), ``observation.state`` (the
+measured ``[v, omega]``), ``action`` (the source's intended ``[v, omega]``), the episode's task string and
+the privileged per-frame extras of `schema.EXTRAS` under ``info.*``, which policies ignore (LeRobot only feeds
+``observation.*`` and ``action*`` keys to a policy). Per-episode metadata (source, seed, initial condition,
+outcome, the raw episode and frame range) goes to ``meta/rowturn_episodes.jsonl``, one line per dataset
+episode, and into the dataset card (``README.md``).
+
+The dataset is built in a hidden sibling of ``root`` (named after the writer's pid, so that the next run
+removes what a killed one left) and renamed into place at the end, so a failed run leaves ``root`` as it
+was. Only a dataset this converter wrote is ever replaced. Raw episodes already in the dataset (or named
+twice) are skipped. With ``crash_segments="drop"`` the crash frames are removed and each remaining run of
+frames becomes its own dataset episode, so that no episode has a jump in time.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import re
+import select
+import shutil
+import threading
+import time
+import uuid
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from lerobot_rowturn.constants import CAMERAS, SEGMENTS
+from lerobot_rowturn.data.episodes import (
+    PAPER_STATE_NAMES,
+    SOURCES,
+    Episode,
+    EpisodeError,
+    _alive,
+    list_episodes,
+    read_episode,
+    state_names,
+)
+from lerobot_rowturn.data.schema import EXTRAS, ROBOT_TYPE, SIDECAR, features_for
+
+VCODECS = ("h264", "libsvtav1")
+DEFAULT_CRF = {"h264": 23, "libsvtav1": 30}
+"""x264's own default for h264 (LeRobot's 30 blurs small images), LeRobot's default for AV1."""
+CRF_RANGE = {"h264": (0, 51), "libsvtav1": (0, 63)}
+"""The CRF values each encoder accepts (libx264 for h264, 8-bit)."""
+DATASET_ENTRIES = {"data", "meta", "videos", "images", "README.md"}
+"""What a converted dataset's folder holds: anything else there is not ours to delete."""
+
+
+@dataclass
+class _Item:
+    """One raw episode to write, as one dataset episode per frame range in ``runs``."""
+
+    episode: Episode
+    runs: list[tuple[int, int]]
+
+
+@dataclass
+class _Written:
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    bad: list[dict[str, str]] = field(default_factory=list)
+    frames: int = 0
+
+
+def _spec(features: dict[str, dict[str, Any]]) -> dict[str, tuple]:
+    return {k: (f["dtype"], tuple(f["shape"]), f["names"]) for k, f in features.items()}
+
+
+def _runs(segment: np.ndarray, drop_crash: bool) -> list[tuple[int, int]]:
+    """Frame ranges to keep: the whole episode, or the maximal runs without crash frames."""
+    if not drop_crash:
+        return [(0, len(segment))]
+    keep = np.concatenate([[False], segment != SEGMENTS["crash"], [False]])
+    edges = np.flatnonzero(np.diff(keep.astype(np.int8)))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _bad(err: EpisodeError) -> dict[str, str]:
+    return {"episode": str(err.path), "field": err.field, "problem": err.problem}
+
+
+def frame_columns(ep: Episode) -> dict[str, np.ndarray]:
+    """The episode's non-image features as (num_frames, size) arrays of the feature dtype."""
+    s, n = ep.steps, ep.num_frames
+    cols = {"observation.state": s["state"].astype(np.float32), "action": s["action"].astype(np.float32)}
+    for raw, (name, dtype, size, _, _) in EXTRAS.items():
+        cols[name] = s[raw].astype(dtype).reshape(n, size)
+    return cols
+
+
+def _row(
+    ep: Episode, index: int, run: tuple[int, int], part: int, parts: int, command: str
+) -> dict[str, Any]:
+    m = ep.meta
+    return {
+        "episode_index": index,
+        "raw_episode": m.get("episode_id", ep.path.name),
+        "raw_path": str(ep.path),
+        "raw_frames": list(run),
+        "part": [part, parts],
+        "source": m["source"],
+        "seed": m.get("seed"),
+        "task": m["task"],
+        "task_string": m["task_string"],
+        "initial_condition": m.get("initial_condition"),
+        "initial_pose": m.get("initial_pose"),
+        "field_preset": m.get("field_preset"),
+        "field_params": m.get("field_params"),
+        "field": m.get("field"),
+        "control_hz": m.get("control_hz"),
+        "camera_hfov_deg": m.get("camera_hfov_deg"),
+        "robot": m.get("robot"),
+        "image_shape": m["image_shape"],
+        "outcome": m["outcome"],
+        "converted_by": command,
+    }
+
+
+def _write(ds: Any, items: Iterable[_Item], skip_bad: bool, command: str, bar: Any = None) -> _Written:
+    """Add ``items`` to the open dataset ``ds``; a bad episode is raised or, with ``skip_bad``, reported."""
+    out = _Written()
+    for item in items:
+        ep = item.episode
+        try:
+            images = {cam: ep.frames(cam) for cam in CAMERAS}
+        except EpisodeError as e:
+            if not skip_bad:
+                raise
+            out.bad.append(_bad(e))
+            if bar is not None:
+                bar.update(sum(b - a for a, b in item.runs))
+            continue
+        cols, task = frame_columns(ep), ep.meta["task_string"]
+        for part, (a, b) in enumerate(item.runs):
+            index = ds.meta.total_episodes
+            for t in range(a, b):
+                frame = {f"observation.images.{cam}": images[cam][t] for cam in CAMERAS}
+                frame.update({k: v[t] for k, v in cols.items()}, task=task)
+                ds.add_frame(frame)
+            ds.save_episode()
+            out.rows.append(_row(ep, index, (a, b), part, len(item.runs), command))
+            out.frames += b - a
+            if bar is not None:
+                bar.update(b - a)
+    return out
+
+
+def encoder_config(vcodec: str = "h264", crf: int | None = None) -> Any:
+    """LeRobot's RGB encoder settings for ``vcodec``; ``crf`` defaults to `DEFAULT_CRF`.
+
+    Raises:
+        ValueError: an unknown ``vcodec``, or a ``crf`` outside its `CRF_RANGE`.
+    """
+    from lerobot.configs.video import RGBEncoderConfig
+
+    if vcodec not in VCODECS:
+        raise ValueError(f"vcodec must be one of {list(VCODECS)}, got {vcodec!r}")
+    low, high = CRF_RANGE[vcodec]
+    if crf is not None and not low <= crf <= high:
+        raise ValueError(f"crf for {vcodec} must be in {low}..{high} (lower is better), got {crf}")
+    return RGBEncoderConfig(vcodec=vcodec, crf=DEFAULT_CRF[vcodec] if crf is None else crf)
+
+
+def create_dataset(root: Path, repo_id: str, fps: int, features: dict, encoder: Any, queue: int) -> Any:
+    """A new LeRobotDataset at ``root`` that streams video through ``encoder``, ``queue`` frames deep."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    return LeRobotDataset.create(
+        repo_id,
+        fps,
+        features,
+        root=root,
+        robot_type=ROBOT_TYPE,
+        video_backend="pyav",
+        rgb_encoder=encoder,
+        streaming_encoding=True,
+        # The streaming encoder drops frames when its queue is full: make room for a whole episode.
+        encoder_queue_maxsize=queue,
+    )
+
+
+def _finish(ds: Any, ok: bool) -> None:
+    if not ok:
+        ds.clear_episode_buffer()
+    ds.finalize()
+
+
+def _shard(
+    root: Path,
+    repo_id: str,
+    fps: int,
+    features: dict,
+    encoder: Any,
+    items: list[_Item],
+    skip_bad: bool,
+    command: str,
+) -> _Written:
+    """Worker: write ``items`` as a dataset of their own at ``root``."""
+    queue = max(b - a for it in items for a, b in it.runs) + 1
+    ds = create_dataset(root, repo_id, fps, features, encoder, queue)
+    ok = False
+    try:
+        out = _write(ds, items, skip_bad, command)
+        ok = True
+    finally:
+        _finish(ds, ok)
+    return out
+
+
+def _init_worker(parent: int) -> None:
+    """Worker initializer: exit as soon as the converting process ``parent`` is gone, SIGKILLed too.
+
+    Nothing else would end a worker: it holds the write end of its own call queue, and its parent is the
+    forkserver (which, like the resource tracker, exits once the workers have), so PR_SET_PDEATHSIG
+    would not fire."""
+    threading.Thread(target=_exit_with, args=(parent,), name="exit-with-parent", daemon=True).start()
+
+
+def _exit_with(pid: int) -> None:
+    """Wait for process ``pid`` to exit, then end this process at once."""
+    try:
+        fd = os.pidfd_open(pid)  # readable once the process has exited (Linux >= 5.3)
+    except (AttributeError, OSError):  # no pidfd here, or the process is gone already: poll
+        while _alive(pid):
+            time.sleep(0.5)
+    else:
+        select.select([fd], [], [])
+    os._exit(1)
+
+
+def _split(items: list[_Item], n: int) -> list[list[_Item]]:
+    """Contiguous shards of about equal frame counts (order is kept)."""
+    sizes = np.cumsum([sum(b - a for a, b in it.runs) for it in items])
+    cuts = np.searchsorted(sizes, sizes[-1] * np.arange(1, n) / n, side="right")
+    bounds = [0, *sorted(set(cuts.tolist()) - {0, len(items)}), len(items)]
+    return [items[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def _convert_parallel(
+    work: Path,
+    new: Path,
+    existing: Path | None,
+    offset: int,
+    args: tuple,
+    items: list[_Item],
+    workers: int,
+    bar: Any,
+) -> _Written:
+    """Write shards in ``workers`` processes, then merge ``existing`` (if any) and the shards into ``new``."""
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    repo_id, fps, features, encoder, skip_bad, command = args
+    shards = _split(items, workers)
+    roots = [work / f"shard-{i}" for i in range(len(shards))]
+    results = []
+    # forkserver: workers fork from one clean process that imported LeRobot once (spawn imports it per worker)
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(["lerobot.datasets.lerobot_dataset", "lerobot_rowturn.data.convert"])
+    with ProcessPoolExecutor(
+        len(shards), mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
+    ) as pool:
+        futures = [
+            pool.submit(_shard, r, repo_id, fps, features, encoder, s, skip_bad, command)
+            for r, s in zip(roots, shards, strict=True)
+        ]
+        for future, shard in zip(futures, shards, strict=True):
+            results.append(future.result())
+            bar.update(sum(b - a for it in shard for a, b in it.runs))
+    done = [(r, res) for r, res in zip(roots, results, strict=True) if res.rows]
+    sources = ([existing] if existing else []) + [r for r, _ in done]
+    aggregate_datasets([repo_id] * len(sources), repo_id, roots=sources, aggr_root=new)
+    out = _Written()
+    for _, res in done:
+        for row in res.rows:
+            out.rows.append({**row, "episode_index": offset + len(out.rows)})
+        out.bad += res.bad
+        out.frames += res.frames
+    for res in results:
+        if not res.rows:
+            out.bad += res.bad
+    return out
+
+
+def _hidden(root: Path, kind: str) -> Path:
+    """A hidden sibling of ``root`` for this process: ``.ROOT.KIND-PID-RANDOM``."""
+    return root.with_name(f".{root.name}.{kind}-{os.getpid()}-{uuid.uuid4().hex[:8]}")
+
+
+def _remove_stale(root: Path) -> None:
+    """Clean up after killed writers of ``root``: delete their temporaries, and their replaced dataset
+    (``.old-``) too unless it was moved aside and never replaced (``root`` is missing): restore that one."""
+    pattern = re.compile(rf"\.{re.escape(root.name)}\.(tmp|old)-(\d+)-[0-9a-f]{{8}}")
+    for path in sorted(root.parent.glob(f".{glob.escape(root.name)}.*")):
+        if not (match := pattern.fullmatch(path.name)) or _alive(int(match[2])):
+            continue
+        if match[1] == "old" and not root.exists():
+            os.replace(path, root)
+        else:
+            shutil.rmtree(path)
+
+
+def _check_replaceable(root: Path, raw_dirs: Sequence[Path | str], action: str) -> None:
+    """Refuse to ``action`` (overwrite, append to) ``root`` unless replacing it loses nothing: it must be
+    a dataset this converter wrote (`SIDECAR`), hold only `DATASET_ENTRIES`, and none of ``raw_dirs``."""
+    for raw_dir in raw_dirs:
+        if Path(raw_dir).resolve().is_relative_to(root.resolve()):
+            raise ValueError(f"refusing to {action} {root}: it holds the raw episodes in {raw_dir}")
+    if not (root / "meta" / "info.json").is_file() or not (root / SIDECAR).is_file():
+        raise ValueError(
+            f"refusing to {action} {root}: it is not a dataset made by rowturn convert"
+            f" (meta/info.json or {SIDECAR} is missing)"
+        )
+    if others := sorted(p.name for p in root.iterdir() if p.name not in DATASET_ENTRIES):
+        raise ValueError(f"refusing to {action} {root}: it holds {others}, which are not part of a dataset")
+
+
+def _swap(new: Path, root: Path) -> None:
+    """Move ``new`` to ``root``, replacing what is there only once ``new`` is in place."""
+    if not root.exists():
+        os.replace(new, root)
+        return
+    old = _hidden(root, "old")
+    os.replace(root, old)
+    try:
+        os.replace(new, root)
+    except BaseException:
+        os.replace(old, root)
+        raise
+    shutil.rmtree(old)
+
+
+@dataclass
+class _Scan:
+    items: list[_Item] = field(default_factory=list)
+    bad: list[dict[str, str]] = field(default_factory=list)
+    duplicates: list[str] = field(default_factory=list)
+    filtered: dict[str, int] = field(default_factory=lambda: {"source": 0, "not_success": 0, "all_crash": 0})
+    crash_dropped: int = 0
+
+
+def _identity(meta: dict[str, Any]) -> tuple:
+    """What makes a raw episode (its ``meta.json``) or a sidecar row the same episode: its source and seed,
+    and the task and initial pose, which tell apart equal seeds collected with other settings."""
+    return meta["source"], meta.get("seed"), meta["task_string"], json.dumps(meta.get("initial_pose"))
+
+
+def _scan(
+    raw_dirs: Sequence[Path | str],
+    fps: int | None,
+    shape: tuple[int, ...] | None,
+    state: tuple[str, ...] | None,
+    only_success: bool,
+    drop_crash: bool,
+    sources: Sequence[str] | None,
+    skip_bad: bool,
+    seen: set[tuple],
+) -> tuple[_Scan, int, tuple[int, ...], tuple[str, ...]]:
+    """Read and check every raw episode's metadata and steps (cheap; videos are decoded while writing).
+
+    ``fps``, ``shape`` and the ``state`` names are the dataset's, or None to take them from the first
+    good episode. Episodes whose `_identity` is in ``seen`` (those in the dataset) or met before are
+    duplicates."""
+    scan = _Scan()
+    for raw_dir in raw_dirs:
+        for path in list_episodes(Path(raw_dir)):
+            try:
+                ep = read_episode(path)
+                meta = ep.meta
+                if "task_string" not in meta:
+                    raise EpisodeError(path, "meta.json", "has no 'task_string'")
+                fps, shape = fps or meta["fps"], shape or tuple(meta["image_shape"])
+                if meta["fps"] != fps:
+                    raise EpisodeError(path, "fps", f"is {meta['fps']}, but the dataset's fps is {fps}")
+                if tuple(meta["image_shape"]) != shape:
+                    got = tuple(meta["image_shape"])
+                    problem = f"is {got}, but the dataset's images are {shape} (one dataset, one image size)"
+                    raise EpisodeError(path, "image_shape", problem)
+                state = state or tuple(state_names(meta))
+                if tuple(state_names(meta)) != state:
+                    problem = f"is {state_names(meta)}, but the dataset's state is {list(state)}"
+                    raise EpisodeError(path, "state_names", problem)
+            except EpisodeError as e:
+                if not skip_bad:
+                    raise
+                scan.bad.append(_bad(e))
+                continue
+            if (key := _identity(meta)) in seen:
+                scan.duplicates.append(str(path))
+                continue
+            seen.add(key)
+            if sources is not None and meta["source"] not in sources:
+                scan.filtered["source"] += 1
+                continue
+            if only_success and not meta["outcome"].get("success"):
+                scan.filtered["not_success"] += 1
+                continue
+            runs = _runs(ep.steps["segment"], drop_crash)
+            scan.crash_dropped += ep.num_frames - sum(b - a for a, b in runs)
+            if not runs:
+                scan.filtered["all_crash"] += 1
+                continue
+            scan.items.append(_Item(ep, runs))
+    if not scan.items:
+        dirs = [str(d) for d in raw_dirs]
+        raise ValueError(
+            f"nothing to convert in {dirs}: {len(scan.duplicates)} duplicates (already in the dataset or"
+            f" named twice), filtered {scan.filtered}, bad {len(scan.bad)}"
+        )
+    return scan, fps, shape, state
+
+
+def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, Any, list[dict[str, Any]]]:
+    """The dataset at ``root`` to append to (checked by `_check_replaceable`): its info, its encoder
+    settings and its sidecar rows."""
+    from lerobot.configs.video import RGBEncoderConfig
+    from lerobot.utils.constants import DEFAULT_FEATURES
+
+    info = json.loads((root / "meta" / "info.json").read_text())
+    front = info["features"].get("observation.images.front", {})
+    theirs = {k: v for k, v in _spec(info["features"]).items() if k not in DEFAULT_FEATURES}
+    state = info["features"].get("observation.state", {}).get("names") or PAPER_STATE_NAMES
+    if not front or theirs != _spec(features_for(front["shape"], state)):
+        raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
+    encoder = RGBEncoderConfig.from_video_info(front.get("info"))
+    for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
+        if asked is not None and asked != have:
+            raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
+    sidecar = root / SIDECAR
+    rows = [json.loads(line) for line in sidecar.read_text().splitlines()]
+    if len(rows) != info["total_episodes"]:
+        raise ValueError(
+            f"cannot append: {sidecar} has {len(rows)} lines for {info['total_episodes']} episodes"
+        )
+    return info, encoder, rows
+
+
+def convert(
+    raw_dirs: Sequence[Path | str],
+    repo_id: str,
+    root: Path | str,
+    *,
+    only_success: bool = False,
+    crash_segments: Literal["keep", "drop"] = "keep",
+    sources: Sequence[str] | None = None,
+    vcodec: str | None = None,
+    crf: int | None = None,
+    workers: int = 1,
+    mode: Literal["create", "overwrite", "append"] = "create",
+    skip_bad: bool = False,
+    push: bool = False,
+    private: bool = False,
+    progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any]:
+    """Convert the raw episodes under ``raw_dirs`` into the LeRobotDataset ``repo_id`` at ``root``.
+
+    ``mode`` is what to do with an existing ``root``: refuse (``create``), replace it (``overwrite``) or
+    add episodes to it (``append``: features, fps and video settings must match; ``vcodec`` and ``crf``
+    default to the dataset's; raw episodes already in it are skipped as duplicates). Only a dataset this
+    converter wrote, holding none of ``raw_dirs``, is replaced or appended to. A new dataset defaults to
+    h264. ``workers > 1`` writes shards in forkserver processes (which exit with this one, even when it
+    is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
+    ``if __name__ == "__main__":`` guard). Returns the run's summary, which lists skipped ``duplicates``.
+
+    Raises:
+        EpisodeError: a raw episode is bad (unless ``skip_bad``); ``root`` is left untouched.
+        FileExistsError: ``root`` exists and ``mode`` is ``create``.
+        ValueError: bad options, a ``root`` that is not ours to replace, an incompatible dataset to append
+            to, or nothing to convert.
+    """
+    from tqdm import tqdm
+
+    if crash_segments not in ("keep", "drop"):
+        raise ValueError(f"crash_segments must be 'keep' or 'drop', got {crash_segments!r}")
+    if sources is not None and (unknown := set(sources) - set(SOURCES)):
+        raise ValueError(f"unknown source(s) {sorted(unknown)}; sources are {list(SOURCES)}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    root = Path(root).absolute()
+    command = (
+        command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
+    )
+    if root.parent.is_dir():
+        _remove_stale(root)
+    if root.exists() and mode == "create":
+        raise FileExistsError(
+            f"{root} already exists; pass --overwrite to replace it or --append to extend it"
+        )
+    if root.exists():
+        _check_replaceable(root, raw_dirs, "overwrite" if mode == "overwrite" else "append to")
+    append = mode == "append" and root.exists()
+    start = time.perf_counter()
+
+    fps = shape = state = None
+    old_rows: list[dict[str, Any]] = []
+    if append:
+        info, encoder, old_rows = _existing(root, vcodec, crf)
+        fps, shape = info["fps"], tuple(info["features"]["observation.images.front"]["shape"])
+        state = tuple(info["features"]["observation.state"]["names"])
+    else:
+        encoder = encoder_config(vcodec or "h264", crf)
+    seen = {_identity(row) for row in old_rows}
+    scan, fps, shape, state = _scan(
+        raw_dirs, fps, shape, state, only_success, crash_segments == "drop", sources, skip_bad, seen
+    )
+    items = scan.items
+
+    features = features_for(shape, state)
+    total = sum(b - a for it in items for a, b in it.runs)
+    queue = max(b - a for it in items for a, b in it.runs) + 1
+    work = _hidden(root, "tmp")
+    work.mkdir(parents=True)
+    new = work / "dataset"
+    try:
+        with tqdm(total=total, unit="frame", desc="convert", disable=not progress) as bar:
+            if workers == 1 or len(items) == 1:
+                if append:
+                    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+                    shutil.copytree(root, new)
+                    ds = LeRobotDataset.resume(
+                        repo_id,
+                        root=new,
+                        video_backend="pyav",
+                        rgb_encoder=encoder,
+                        streaming_encoding=True,
+                        encoder_queue_maxsize=queue,
+                    )
+                else:
+                    ds = create_dataset(new, repo_id, fps, features, encoder, queue)
+                ok = False
+                try:
+                    out = _write(ds, items, skip_bad, command, bar)
+                    ok = True
+                finally:
+                    _finish(ds, ok)
+            else:
+                args = (repo_id, fps, features, encoder, skip_bad, command)
+                existing = root if append else None
+                out = _convert_parallel(work, new, existing, len(old_rows), args, items, workers, bar)
+        if not out.rows:
+            raise ValueError(f"nothing left to convert: all {len(items)} episodes were bad")
+        (new / SIDECAR).write_text("".join(json.dumps(r) + "\n" for r in old_rows + out.rows))
+        from lerobot_rowturn.data.cards import write_card
+
+        write_card(new, repo_id)
+        _swap(new, root)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+    seconds = time.perf_counter() - start
+    per_source: dict[str, dict[str, int]] = {}
+    for row in out.rows:
+        counts = per_source.setdefault(row["source"], {"raw_episodes": 0, "episodes": 0, "frames": 0})
+        counts["raw_episodes"] += row["part"][0] == 0
+        counts["episodes"] += 1
+        counts["frames"] += row["raw_frames"][1] - row["raw_frames"][0]
+    summary: dict[str, Any] = {
+        "root": str(root),
+        "repo_id": repo_id,
+        "episodes": len(out.rows),
+        "frames": out.frames,
+        "seconds": round(seconds, 3),
+        "frames_per_s": round(out.frames / seconds, 1),
+        "total_episodes": len(old_rows) + len(out.rows),
+        "per_source": per_source,
+        "skipped": scan.bad + out.bad,
+        "duplicates": scan.duplicates,
+        "filtered": scan.filtered,
+        "crash_frames_dropped": scan.crash_dropped,
+        "mode": "append" if append else mode,
+        "workers": workers,
+        "vcodec": encoder.vcodec,
+        "crf": encoder.crf,
+    }
+    if push:
+        from lerobot_rowturn.data.hub import push_dataset
+
+        summary["url"] = push_dataset(root, repo_id, private=private, tags=["rowturn", "agriculture"])
+    return summary

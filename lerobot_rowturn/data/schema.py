@@ -1,0 +1,63 @@
+"""What a converted dataset holds: its LeRobot features, the per-frame extras taken from the raw episodes,
+and the per-episode sidecar file. Shared by the converter, the dataset card and the evaluation plots."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from lerobot_rowturn.constants import CAMERAS, SEGMENTS
+from lerobot_rowturn.data.episodes import PAPER_STATE_NAMES
+
+SIDECAR = "meta/rowturn_episodes.jsonl"
+ROBOT_TYPE = "skid_steer"
+VIDEO_NAMES = ["height", "width", "channels"]
+VW = ["v", "omega"]
+
+EXTRAS: dict[str, tuple[str, str, int, list[str] | None, str]] = {
+    # raw field: (feature, dtype, size, names, unit and meaning)
+    "command": (
+        "info.command",
+        "float32",
+        2,
+        VW,
+        "m/s, rad/s; the executed command (differs under perturbation)",
+    ),
+    "velocity": ("info.velocity", "float32", 2, VW, "m/s, rad/s; true body velocity"),
+    "pose": ("info.pose", "float32", 3, ["x", "y", "yaw"], "m, m, rad; privileged world pose"),
+    "timestamp": (
+        "info.time",
+        "float32",
+        1,
+        None,
+        "s since reset in the raw episode (gaps mark dropped frames)",
+    ),
+    "phase": ("info.phase", "int8", 1, None, "0 start_row, 1 headland_turn, 2 target_row"),
+    "lane": ("info.lane", "int8", 1, None, "lane holding the robot, -1 in the headland"),
+    "contacts": ("info.contacts", "int32", 1, None, "stalk contact onsets so far"),
+    "in_contact": ("info.in_contact", "bool", 1, None, "touching a stalk now"),
+    "perturbed": ("info.perturbed", "bool", 1, None, "the executed command was perturbed (DART-style)"),
+    "segment": ("info.segment", "int8", 1, None, ", ".join(f"{v} {k}" for k, v in SEGMENTS.items())),
+}
+"""Per-frame extras taken from the raw ``steps.npz``."""
+MAIN_FEATURES = {
+    "observation.images.<camera>": "uint8 RGB 0-255, (H, W, 3)",
+    "observation.state": "the env's agent_pos: measured [v, omega] and more (see Sensors)",
+    "action": "m/s, rad/s; the source's intended command [v, omega], what a policy learns",
+}
+
+
+def features_for(
+    image_shape: Sequence[int], state: Sequence[str] = PAPER_STATE_NAMES
+) -> dict[str, dict[str, Any]]:
+    """The LeRobot feature spec for images of ``image_shape`` (H, W, 3) and a state named ``state``."""
+    shape = tuple(int(s) for s in image_shape)
+    feats: dict[str, dict[str, Any]] = {
+        f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
+        for cam in CAMERAS
+    }
+    feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
+    feats["action"] = {"dtype": "float32", "shape": (2,), "names": VW}
+    for name, dtype, size, names, _ in EXTRAS.values():
+        feats[name] = {"dtype": dtype, "shape": (size,), "names": names}
+    return feats

@@ -1,0 +1,158 @@
+"""Bird's-eye views of turns, after the paper's Figure 2: demonstrations and rollouts side by side.
+
+Rows of corn are green lines (travel rows from ``x = 0`` to their ends, cross rows across the headland),
+the target lane is shaded, each trajectory has its own colour with a dot at its start and a cross at its
+end (dashed when the episode failed). One panel per task (direction, rows skipped) and source; every
+field differs, so a panel draws the field of its first episode and shifts the other trajectories
+sideways by whole lanes so that they all start in that episode's start lane.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+
+from lerobot_rowturn.data.episodes import list_episodes, read_steps  # noqa: E402
+from lerobot_rowturn.data.schema import SIDECAR  # noqa: E402
+from lerobot_rowturn.evaluation.metrics import field_from_record  # noqa: E402
+from lerobot_rowturn.sim.field import Field  # noqa: E402
+from lerobot_rowturn.sim.task import Task  # noqa: E402
+
+ROW_COLOUR = "#2e8b2e"
+TARGET_COLOUR = "#ffd23f"
+
+
+@dataclass(frozen=True)
+class Track:
+    """One trajectory to draw: (T, >=2) poses, its field and task, and whether it succeeded."""
+
+    xy: np.ndarray
+    field: Field
+    task: Task
+    success: bool | None = None
+
+
+def _task(d: dict) -> Task:
+    return Task(int(d["start_lane"]), str(d["direction"]), int(d["rows_to_skip"]))
+
+
+def tracks_from_records(records: Sequence[dict]) -> list[Track]:
+    """Tracks from metrics JSON lines (`metrics.EpisodeMetricsLogger`)."""
+    return [
+        Track(np.asarray(r["trajectory"])[:, :2], field_from_record(r["field"]), _task(r), bool(r["success"]))
+        for r in records
+    ]
+
+
+def tracks_from_raw(root: str | Path) -> list[Track]:
+    """Tracks from a folder of raw episodes (``meta.json`` and the ``pose`` of ``steps.npz``)."""
+    tracks = []
+    for path in list_episodes(Path(root)):
+        meta, steps = read_steps(path, "pose")
+        pose = steps["pose"]
+        field = field_from_record(meta["field"], row_length=meta["field_params"]["row_length"])
+        tracks.append(Track(pose[:, :2], field, _task(meta["task"]), bool(meta["outcome"]["success"])))
+    return tracks
+
+
+def tracks_from_dataset(root: str | Path) -> list[Track]:
+    """Tracks from a converted LeRobotDataset: ``info.pose`` frames and ``meta/rowturn_episodes.jsonl``."""
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    rows = [json.loads(line) for line in (root / SIDECAR).read_text().splitlines() if line]
+    tables = [
+        pq.read_table(p, columns=["episode_index", "info.pose"])
+        for p in sorted(root.glob("data/*/*.parquet"))
+    ]
+    index = np.concatenate([t.column("episode_index").to_numpy() for t in tables])
+    pose = np.concatenate([np.stack(t.column("info.pose").to_numpy(zero_copy_only=False)) for t in tables])
+    tracks = []
+    for row in rows:
+        field = field_from_record(row["field"], row_length=row["field_params"]["row_length"])
+        xy = pose[index == row["episode_index"], :2]
+        tracks.append(Track(xy, field, _task(row["task"]), bool(row["outcome"]["success"])))
+    return tracks
+
+
+def load_demonstrations(path: str | Path) -> list[Track]:
+    """Tracks from either a LeRobotDataset root (has ``meta/info.json``) or a raw episode folder."""
+    path = Path(path)
+    return tracks_from_dataset(path) if (path / "meta/info.json").is_file() else tracks_from_raw(path)
+
+
+def draw_field(ax: Axes, field: Field, task: Task) -> None:
+    """Rows as green lines and the target lane shaded."""
+    lane = task.target_lane
+    x = [0.0, field.lane_end_x(lane)]
+    ax.fill_between(x, field.row_y[lane], field.row_y[lane + 1], color=TARGET_COLOUR, alpha=0.35, lw=0)
+    for y, x_end in zip(field.row_y, field.row_end_x, strict=True):
+        ax.plot([0.0, x_end], [y, y], color=ROW_COLOUR, lw=2, solid_capstyle="butt")
+    y0, y1 = field.row_y[0] - field.config.row_spacing, field.row_y[-1] + field.config.row_spacing
+    for x in field.cross_row_x:
+        ax.plot([x, x], [y0, y1], color=ROW_COLOUR, lw=2, solid_capstyle="butt")
+
+
+def draw_tracks(ax: Axes, tracks: Sequence[Track], title: str) -> None:
+    """A panel: the first track's field and every track shifted into its start lane."""
+    ref = tracks[0]
+    draw_field(ax, ref.field, ref.task)
+    spacing = ref.field.config.row_spacing
+    cmap = plt.get_cmap("tab10" if len(tracks) <= 10 else "turbo")
+    colours = (
+        [cmap(i) for i in range(len(tracks))] if len(tracks) <= 10 else cmap(np.linspace(0, 1, len(tracks)))
+    )
+    xs = []
+    for track, colour in zip(tracks, colours, strict=False):
+        xy = track.xy + [0.0, (ref.task.start_lane - track.task.start_lane) * spacing]
+        style = "--" if track.success is False else "-"
+        ax.plot(xy[:, 0], xy[:, 1], style, color=colour, lw=1.3)
+        ax.plot(*xy[0], "o", color=colour, ms=5)
+        ax.plot(*xy[-1], "x", color=colour, ms=7, mew=2)
+        xs.append(xy[:, 0])
+    x = np.concatenate(xs)
+    far = ref.field.cross_row_x[0] if len(ref.field.cross_row_x) else ref.field.far_x
+    ax.set_xlim(min(x.min(), ref.field.row_end_x.min()) - 0.5, max(x.max(), far) + 0.4)
+    ax.set_ylim(ref.field.row_y[0] - 0.5 * spacing, ref.field.row_y[-1] + 0.5 * spacing)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    n_ok = sum(t.success is True for t in tracks)
+    ax.set_title(f"{title}: {n_ok}/{len(tracks)} succeeded", fontsize=10)
+
+
+def birdseye_figure(panels: dict[str, Sequence[Track]], path: str | Path, max_tracks: int = 20) -> Path:
+    """One column per source (e.g. ``{"demonstrations": ..., "evaluation": ...}``), one row per task.
+
+    Draws at most ``max_tracks`` trajectories per panel and writes a PNG to ``path``.
+    """
+    panels = {name: list(tracks) for name, tracks in panels.items() if tracks}
+    if not panels:
+        raise ValueError("nothing to plot: no trajectories")
+    tasks = sorted({(t.task.direction, t.task.rows_to_skip) for ts in panels.values() for t in ts})
+    fig, axes = plt.subplots(
+        len(tasks), len(panels), figsize=(6.5 * len(panels), 4.2 * len(tasks)), squeeze=False
+    )
+    for j, (name, tracks) in enumerate(panels.items()):
+        for i, (direction, skip) in enumerate(tasks):
+            ax = axes[i, j]
+            group = [t for t in tracks if (t.task.direction, t.task.rows_to_skip) == (direction, skip)]
+            if not group:
+                ax.set_axis_off()
+                continue
+            draw_tracks(ax, group[:max_tracks], f"{name}, turn {direction}, skip {skip}")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

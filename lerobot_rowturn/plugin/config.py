@@ -1,0 +1,141 @@
+"""LeRobot env config ``cornrowturn``: ``--env.type=cornrowturn`` in ``lerobot-train`` and ``lerobot-eval``.
+
+Discovered through the ``lerobot_env_rowturn`` distribution (LeRobot imports ``lerobot_env_*`` dists),
+which imports this module. Every env is wrapped in `EpisodeMetricsLogger` (row-skip metrics as JSON lines
+to ``--env.metrics_path``) inside LeRobot's ``FreezeAfterEpisodeEnd``.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.resources
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.envs.configs import EnvConfig
+
+from lerobot_rowturn import ENV_ID
+from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS
+from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
+from lerobot_rowturn.sim.env import PAPER_STATE, state_names
+
+BOTH = "both"
+POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "paper")
+
+
+def policy_config_path(name: str) -> Path:
+    """A bundled diffusion training config for ``lerobot-train --config_path=...``.
+
+    ``cpu-tiny`` trains a few hundred steps in minutes on two CPU cores; ``paper`` is the GPU recipe.
+    Both still need ``--dataset.repo_id`` (and ``--dataset.root`` for a local dataset).
+    """
+    if name not in POLICY_CONFIGS:
+        raise ValueError(f"unknown policy config {name!r}; choose one of {list(POLICY_CONFIGS)}")
+    return Path(str(importlib.resources.files("lerobot_rowturn.plugin") / "policy_configs" / f"{name}.json"))
+
+
+def _make_env(gym_id: str, kwargs: dict[str, Any], metrics_path: str | None, run_id: str) -> gym.Env:
+    """One env for a vector env: module-level so AsyncVectorEnv workers can unpickle it."""
+    from lerobot.envs.utils import FreezeAfterEpisodeEnd
+
+    env = gym.make(gym_id, disable_env_checker=True, **kwargs)
+    return FreezeAfterEpisodeEnd(EpisodeMetricsLogger(env, metrics_path, run_id))
+
+
+@EnvConfig.register_subclass("cornrowturn")
+@dataclass
+class CornRowTurnEnvConfig(EnvConfig):
+    """CornRowTurn-v0 for LeRobot: three cameras ``observation.images.{front,left,right}`` and
+    ``observation.state`` (the ``state_features``, by default the measured ``[v, omega]``); action
+    ``[v, omega]``.
+
+    ``direction`` and ``initial_condition`` take one value or ``both`` (drawn per episode).
+    """
+
+    task: str | None = ENV_ID
+    fps: int = 10
+    episode_length: int = MAX_EPISODE_STEPS
+    preset: str = "default"
+    direction: str = "left"
+    rows_to_skip: int = 1
+    start_lane: int | None = None
+    initial_condition: str = BOTH
+    init_noise_scale: float = 1.0
+    image_height: int = IMAGE_SIZE[0]
+    image_width: int = IMAGE_SIZE[1]
+    camera_hfov_deg: float = 90.0
+    state_features: list[str] = field(default_factory=lambda: list(PAPER_STATE))
+    """What ``observation.state`` holds (`env.STATE_FEATURES`); the paper's is ``[velocity]``."""
+    render_mode: str | None = "rgb_array"
+    metrics_path: str | None = None
+    """Append one JSON line of row-skip metrics per finished episode here (None: off)."""
+    features: dict[str, PolicyFeature] = field(default_factory=dict)
+    features_map: dict[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # Visual keys already in policy form, so `--eval.recording=true` can name its dataset features.
+        image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3))
+        self.features = {
+            "action": PolicyFeature(type=FeatureType.ACTION, shape=(2,)),
+            "agent_pos": PolicyFeature(
+                type=FeatureType.STATE, shape=(len(state_names(self.state_features)),)
+            ),
+            **{f"observation.images.{cam}": image for cam in CAMERAS},
+        }
+        self.features_map = {
+            "action": "action",
+            "agent_pos": "observation.state",
+            **{f"observation.images.{cam}": f"observation.images.{cam}" for cam in CAMERAS},
+        }
+
+    @property
+    def package_name(self) -> str:
+        return "lerobot_rowturn"
+
+    @property
+    def gym_id(self) -> str:
+        """``lerobot_rowturn:CornRowTurn-v0``: gymnasium imports the package, which registers the id."""
+        return f"{self.package_name}:{self.task}"
+
+    @property
+    def gym_kwargs(self) -> dict[str, Any]:
+        return {
+            "preset": self.preset,
+            "direction": ["left", "right"] if self.direction == BOTH else self.direction,
+            "rows_to_skip": self.rows_to_skip,
+            "start_lane": self.start_lane,
+            "initial_condition": (
+                ["in_row", "row_end"] if self.initial_condition == BOTH else self.initial_condition
+            ),
+            "init_noise_scale": self.init_noise_scale,
+            "control_hz": self.fps,
+            "image_height": self.image_height,
+            "image_width": self.image_width,
+            "camera_hfov_deg": self.camera_hfov_deg,
+            "state_features": tuple(self.state_features),
+            "render_mode": self.render_mode,
+            "max_episode_steps": self.episode_length,
+        }
+
+    def create_envs(
+        self, n_envs: int, use_async_envs: bool = False
+    ) -> dict[str, dict[int, gym.vector.VectorEnv]]:
+        """``{"cornrowturn": {0: VectorEnv}}``; AsyncVectorEnv (forkserver) when async and ``n_envs > 1``.
+
+        Each call is one metrics run: its JSON lines share a fresh ``run_id``.
+        """
+        from gymnasium.vector import AutoresetMode
+
+        make_one = functools.partial(
+            _make_env, self.gym_id, self.gym_kwargs, self.metrics_path, uuid.uuid4().hex[:12]
+        )
+        kwargs: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}
+        if use_async_envs and n_envs > 1:
+            vec = gym.vector.AsyncVectorEnv([make_one] * n_envs, context="forkserver", **kwargs)
+        else:
+            vec = gym.vector.SyncVectorEnv([make_one] * n_envs, **kwargs)
+        return {self.type: {0: vec}}

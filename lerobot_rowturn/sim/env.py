@@ -1,0 +1,468 @@
+"""`CornRowTurn-v0`: a skid-steer robot leaves a corn row at the headland, turns and enters a target lane."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE
+from lerobot_rowturn.sim.field import Field, generate_field, make_field_config
+from lerobot_rowturn.sim.render import CameraRig
+from lerobot_rowturn.sim.robot import OMEGA_MAX, V_MAX, velocity_indices, wheel_speeds
+from lerobot_rowturn.sim.task import PHASE_NAMES, Phase, RowTurnRules, Task, valid_start_lanes
+from lerobot_rowturn.sim.world import World, build_world
+
+INITIAL_CONDITIONS = ("in_row", "row_end")
+SETTLE_S = 0.2
+CONTACT_GAP_S = 0.5
+"""A stalk touched again after this long without contact counts as a new contact."""
+NOISE_BANK = 4
+STATE_FEATURES: dict[str, tuple[str, ...]] = {
+    "velocity": ("v", "omega"),
+    "heading": ("heading",),
+    "displacement": ("dx", "dy"),
+    "goal": ("turn_sign", "rows_to_skip"),
+}
+"""What ``agent_pos`` can hold, in this order, and the names of its entries.
+
+``velocity``: measured body ``[v, omega]`` (m/s, rad/s; wheel odometry with white noise), the paper's
+state. ``heading``: IMU heading (rad) relative to the start row, unwrapped (a left U-turn ends near +pi):
+the true initial heading seen with `HEADING_INIT_NOISE`, then the measured yaw rate integrated with a
+per-episode gyro bias (`GYRO_BIAS`). ``displacement``: wheel-odometry position (m) since reset in the
+start row's frame (x along the rows, y to the left), integrated from the measured speed with a
+per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
+``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip."""
+PAPER_STATE = ("velocity",)
+HEADING_INIT_NOISE = np.deg2rad(1.0)
+GYRO_BIAS = 0.003
+"""Standard deviation (rad/s) of the per-episode gyro bias: about 5 deg of drift over a 30 s episode."""
+ODOMETRY_SCALE_ERROR = 0.03
+"""Standard deviation of the per-episode wheel-odometry scale error (slip, tyre radius)."""
+
+
+def _choices(name: str, value: Any, allowed: Sequence[Any]) -> tuple[Any, ...]:
+    """A fixed value or a sequence of values to draw from, each checked against ``allowed``."""
+    values = tuple(value) if isinstance(value, list | tuple) else (value,)
+    bad = [v for v in values if v not in allowed]
+    if not values or bad:
+        raise ValueError(f"{name} must be one of {list(allowed)} or a list of them, got {value!r}")
+    return values
+
+
+def _start_lanes(value: Any, num_lanes: int) -> tuple[int, ...] | None:
+    """None (any lane the task allows) or the start lanes to draw from, each one of the field's lanes."""
+    if value is None:
+        return None
+    values = tuple(value) if isinstance(value, list | tuple) else (value,)
+    bad = [v for v in values if isinstance(v, bool) or v not in range(num_lanes)]
+    if not values or bad:
+        raise ValueError(
+            f"start_lane must be a lane 0..{num_lanes - 1} (the {num_lanes} gaps between the field's "
+            f"{num_lanes + 1} rows), a list of them or None, got {value!r}"
+        )
+    return tuple(int(v) for v in values)
+
+
+def _state_features(names: Sequence[str]) -> tuple[str, ...]:
+    """``names`` checked against `STATE_FEATURES` and put in its order."""
+    names = (names,) if isinstance(names, str) else tuple(names)
+    bad = [n for n in names if n not in STATE_FEATURES]
+    if not names or bad:
+        raise ValueError(
+            f"state_features must be a non-empty subset of {list(STATE_FEATURES)}, got {names!r}"
+        )
+    return tuple(f for f in STATE_FEATURES if f in names)
+
+
+def state_names(features: Sequence[str]) -> list[str]:
+    """The names of the ``agent_pos`` entries for ``features``."""
+    return [n for f in _state_features(features) for n in STATE_FEATURES[f]]
+
+
+class CornRowTurnEnv(gym.Env):
+    """Leave a corn row, turn at the headland and enter the target lane, seen through three RGB cameras.
+
+    ## Action space
+    ``Box([-1, -6], [1, 6], float32)``: commanded body twist ``[v (m/s), omega (rad/s)]``, sent at the control
+    rate to four wheel-velocity actuators as skid-steer wheel speeds (`robot.wheel_speeds`).
+    Out-of-range values are clipped; NaN, inf, complex or non-numeric values or a wrong shape raise
+    ``ValueError`` and change nothing.
+    Wheels slip, so the real yaw rate is a fraction of ``omega`` (see the README).
+
+    ## Observation space
+    ``{"pixels": {"front", "left", "right": uint8 (H, W, 3)}, "agent_pos": float32 (n,)}``, where
+    ``agent_pos`` holds the ``state_features`` (`STATE_FEATURES`); the default is the paper's measured
+    ``[v, omega]`` with odometry noise, and ``state_names`` names each entry.
+
+    ## Rewards, success and termination
+    Reward is 1 on the step that succeeds, else 0. Success: the robot's centre is 2 m inside the target
+    lane, heading along it. Failures: a wrong lane entered; stuck (for 2 s the commanded speed stayed
+    above 0.05 m/s but the robot moved less than 0.1 m: a robot told to stop is idle, not stuck, and the
+    time limit ends an idle episode); out of the field.
+    ``terminated`` is true at success and at failure; the time limit is the registration's
+    ``max_episode_steps``.
+
+    ## Info
+    ``is_success``, ``phase`` (``start_row`` / ``headland_turn`` / ``target_row``), ``lane``, ``pose``
+    ``[x, y, yaw]``, ``velocity`` (true ``[v, omega]``), ``contacts`` (stalk contact onsets so far),
+    ``plants_hit`` (distinct stalks touched), ``in_contact``, ``distance`` (m travelled), ``termination``
+    (``""``, ``success``, ``wrong_lane``, ``stuck``, ``out_of_field``) and ``task``.
+
+    ## Arguments
+    ``preset`` (field preset, ``default`` or ``paper``) and any `FieldConfig` parameter as a keyword;
+    ``direction``, ``rows_to_skip``, ``start_lane`` (None: any valid lane) and ``initial_condition``
+    (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
+    widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
+    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``.
+    ``reset(options=...)`` accepts ``direction``, ``rows_to_skip``, ``start_lane`` and
+    ``initial_condition`` for that episode.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        preset: str = "default",
+        *,
+        direction: str | Sequence[str] = "left",
+        rows_to_skip: int | Sequence[int] = 1,
+        start_lane: int | None = None,
+        initial_condition: str | Sequence[str] = ("in_row", "row_end"),
+        init_noise_scale: float = 1.0,
+        control_hz: int = 10,
+        image_height: int = IMAGE_SIZE[0],
+        image_width: int = IMAGE_SIZE[1],
+        camera_hfov_deg: float = 90.0,
+        camera_noise: bool = True,
+        odometry_noise: tuple[float, float] = (0.01, 0.03),
+        state_features: Sequence[str] = PAPER_STATE,
+        render_mode: str | None = None,
+        render_birdseye: bool = True,
+        **field_params: Any,
+    ) -> None:
+        self.field_config = make_field_config(preset, **field_params)
+        self.preset = preset
+        self._directions = _choices("direction", direction, ("left", "right"))
+        self._skips = _choices("rows_to_skip", rows_to_skip, (0, 1, 2, 3))
+        self._inits = _choices("initial_condition", initial_condition, INITIAL_CONDITIONS)
+        self._start_lanes = _start_lanes(start_lane, self.field_config.num_rows - 1)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not 1 <= control_hz <= 50:
+            raise ValueError(f"control_hz must be in 1..50, got {control_hz}")
+        if not (16 <= image_height <= 1024 and 16 <= image_width <= 1024):
+            raise ValueError(f"image size must be within 16..1024 pixels, got {image_height}x{image_width}")
+        if not 20.0 <= camera_hfov_deg <= 150.0:
+            raise ValueError(f"camera_hfov_deg must be in [20, 150], got {camera_hfov_deg}")
+        if init_noise_scale < 0:
+            raise ValueError(f"init_noise_scale must be >= 0, got {init_noise_scale}")
+        self.render_mode = render_mode
+        self.init_noise_scale = float(init_noise_scale)
+        self.control_dt = 1.0 / control_hz
+        self.image_size = (image_height, image_width)
+        self.camera_hfov_deg = float(camera_hfov_deg)
+        self.camera_noise = camera_noise
+        self.odometry_noise = np.asarray(odometry_noise, dtype=np.float64)
+        self.render_birdseye = render_birdseye
+        self.state_features = _state_features(state_features)
+        self.state_names = state_names(self.state_features)
+        self.metadata = {**self.metadata, "render_fps": control_hz}
+
+        image = spaces.Box(0, 255, (image_height, image_width, 3), np.uint8)
+        self.observation_space = spaces.Dict(
+            {
+                "pixels": spaces.Dict({cam: image for cam in CAMERAS}),
+                "agent_pos": spaces.Box(-np.inf, np.inf, (len(self.state_names),), np.float32),
+            }
+        )
+        self.action_space: spaces.Box = spaces.Box(
+            np.array([-V_MAX, -OMEGA_MAX], np.float32), np.array([V_MAX, OMEGA_MAX], np.float32)
+        )
+        self.world: World | None = None
+        self.data: mujoco.MjData | None = None
+        self.task: Task | None = None
+        self.rules: RowTurnRules | None = None
+        self._rig: CameraRig | None = None
+        self._images: np.ndarray | None = None
+        self.task_description = ""
+
+    # -- gymnasium API ----------------------------------------------------------------------------------
+
+    @property
+    def field(self) -> Field:
+        if self.world is None:
+            raise RuntimeError("call reset() first")
+        return self.world.field
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        # LeRobot's rollout passes its own options (``lerobot_new_rollout``); they are not ours.
+        options = {k: v for k, v in (options or {}).items() if not k.startswith("lerobot_")}
+        unknown = set(options) - {"direction", "rows_to_skip", "start_lane", "initial_condition"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
+        rng = self.np_random
+        directions = _choices("direction", options.get("direction", self._directions), ("left", "right"))
+        skips = _choices("rows_to_skip", options.get("rows_to_skip", self._skips), (0, 1, 2, 3))
+        inits = _choices(
+            "initial_condition", options.get("initial_condition", self._inits), INITIAL_CONDITIONS
+        )
+        direction = directions[int(rng.integers(len(directions)))]
+        skip = int(skips[int(rng.integers(len(skips)))])
+        init = inits[int(rng.integers(len(inits)))]
+
+        field = generate_field(self.field_config, rng)
+        lanes: Sequence[int] | None = (
+            _start_lanes(options["start_lane"], field.num_lanes)
+            if "start_lane" in options
+            else self._start_lanes
+        )
+        if lanes is None:
+            lanes = valid_start_lanes(field.num_lanes, direction, skip)
+            if not lanes:
+                raise ValueError(
+                    f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes"
+                )
+        start_lane = lanes[int(rng.integers(len(lanes)))]
+        task = Task(start_lane, direction, skip)
+        self.rules = RowTurnRules(field, task, self.control_dt)  # validates the task against the field
+        self.task, self.task_description = task, task.describe()
+        self.initial_condition = init
+
+        self.world = build_world(
+            field,
+            rng,
+            image_size=self.image_size,
+            camera_hfov_deg=self.camera_hfov_deg,
+            birdseye_size=2 * self.image_size[0],
+        )
+        model = self.world.model
+        self.data = mujoco.MjData(model)
+        self._v_index, self._omega_index = velocity_indices(model)
+        self._randomise_appearance(model, rng)
+        x, y, yaw = self._initial_pose(field, task, init, rng)
+        self.data.qpos[:3] = [x, y, 0.01]
+        self.data.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        mujoco.mj_forward(model, self.data)
+        mujoco.mj_step(model, self.data, nstep=round(SETTLE_S / model.opt.timestep))
+        self.data.time = 0.0
+        self.initial_pose = np.array([x, y, yaw])
+
+        self._substeps = max(1, round(self.control_dt / model.opt.timestep))
+        self._last_touch = np.full(len(field.plants), -np.inf)
+        self._contacts = 0
+        self._distance = 0.0
+        self._last_xy = self.data.qpos[:2].copy()
+        self._trajectory = [self.pose]
+        self._heading = yaw + rng.normal(0.0, HEADING_INIT_NOISE)
+        self._gyro_bias = rng.normal(0.0, GYRO_BIAS)
+        self._odometry_scale = 1.0 + rng.normal(0.0, ODOMETRY_SCALE_ERROR)
+        self._odometry_xy = np.zeros(2)
+        status = self.rules.reset(*self.pose[:2])
+        return self._observation(), self._info(status, in_contact=False)
+
+    def step(self, action):
+        command = self._validated(action)
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        model, data = self.world.model, self.data
+        v, omega = command
+        data.ctrl[:] = wheel_speeds(v, omega)
+        in_contact = False
+        for _ in range(self._substeps):
+            mujoco.mj_step(model, data)
+            in_contact |= self._update_contacts()
+        self._dead_reckon(model.opt.timestep * self._substeps)
+        pose = self.pose
+        self._distance += float(np.linalg.norm(pose[:2] - self._last_xy))
+        self._last_xy = pose[:2].copy()
+        self._trajectory.append(pose)
+        status = self.rules.update(*pose, command_speed=float(v))
+        terminated = status.success or status.failure is not None
+        reward = 1.0 if status.success else 0.0
+        return self._observation(), reward, terminated, False, self._info(status, in_contact, command)
+
+    def render(self) -> np.ndarray | None:
+        """The three cameras side by side (left, front, right), with a bird's-eye view on the right."""
+        if self.render_mode != "rgb_array" or self._images is None:
+            return None
+        h, w = self.image_size
+        scale = max(1, 192 // h)
+        cams = np.concatenate([self._images[1], self._images[0], self._images[2]], axis=1)
+        frame = cv2.resize(cams, (3 * w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+        if self.render_birdseye:
+            frame = np.concatenate([frame, self.birdseye(h * scale)], axis=1)
+        return frame
+
+    def close(self) -> None:
+        if self._rig is not None:
+            self._rig.close()
+            self._rig = None
+
+    # -- privileged state ---------------------------------------------------------------------------------
+
+    @property
+    def pose(self) -> np.ndarray:
+        """True ``[x, y, yaw]`` of the robot's base."""
+        q = self.data.qpos
+        yaw = np.arctan2(2 * (q[3] * q[6] + q[4] * q[5]), 1 - 2 * (q[5] ** 2 + q[6] ** 2))
+        return np.array([q[0], q[1], yaw])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """True body-frame ``[v, omega]``."""
+        sensors = self.data.sensordata
+        return np.array([sensors[self._v_index], sensors[self._omega_index]])
+
+    @property
+    def trajectory(self) -> np.ndarray:
+        """(T, 3) poses since reset."""
+        return np.array(self._trajectory)
+
+    def birdseye(self, size: int) -> np.ndarray:
+        """A top-down view of the headland end of the field: plants as green dots, the target lane
+        shaded, the robot rendered and its trajectory in red."""
+        f = self.field
+        half = 0.5 * max(f.row_y[-1] - f.row_y[0] + 1.0, 5.0)
+        centre = np.array([f.headland_x - half + 1.5, 0.5 * (f.row_y[0] + f.row_y[-1]), 0.0])
+        fovy = self.world.model.vis.global_.fovy
+        distance = half / np.tan(np.deg2rad(fovy) / 2)
+        img = self._camera_rig().render_birdseye(self.world.model, self.data, centre, distance, size)
+        if img.shape[0] != size:
+            img = cv2.resize(img, (size, size), interpolation=cv2.INTER_LINEAR)
+        scale = size / (2 * half)
+
+        def px(xy: np.ndarray) -> np.ndarray:  # world (x, y) -> image (col, row); +x up, +y left
+            return np.column_stack(
+                [size / 2 - (xy[:, 1] - centre[1]) * scale, size / 2 - (xy[:, 0] - centre[0]) * scale]
+            ).astype(np.int32)
+
+        lane = self.task.target_lane
+        x1 = f.lane_end_x(lane)
+        corners = px(np.array([[x1 - 2.0, f.row_y[lane] + 0.1], [x1, f.row_y[lane + 1] - 0.1]]))
+        overlay = img.copy()
+        cv2.rectangle(overlay, tuple(corners[0]), tuple(corners[1]), (255, 200, 0), -1)
+        img = cv2.addWeighted(overlay, 0.4, img, 0.6, 0)
+        radius = max(1, round(0.03 * scale))
+        for c, r in zip(
+            px(f.plants.xy), np.clip(f.plants.height * 0.02 * scale, radius, 3 * radius), strict=True
+        ):
+            cv2.circle(img, tuple(c), int(r), (40, 150, 40), -1)
+        cv2.polylines(img, [px(self.trajectory[:, :2])], False, (230, 40, 40), max(1, size // 200))
+        return img
+
+    # -- internals ----------------------------------------------------------------------------------------
+
+    def _validated(self, action) -> np.ndarray:
+        try:
+            a = np.asarray(action)
+            real = a.dtype.kind in "iuf"  # complex would lose its imaginary part; bool and str are no speeds
+        except ValueError:  # ragged nested lists
+            real = False
+        if not real:
+            raise ValueError(f"action must be a real numeric array of shape (2,) [v, omega], got {action!r}")
+        a = a.astype(np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) [v, omega], got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return np.clip(a, self.action_space.low, self.action_space.high)
+
+    def _camera_rig(self) -> CameraRig:
+        if self._rig is None:
+            self._rig = CameraRig(CAMERAS, *self.image_size)
+        return self._rig
+
+    def _randomise_appearance(self, model: mujoco.MjModel, rng: np.random.Generator) -> None:
+        sun = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, "sun")
+        elevation, azimuth = rng.uniform(np.deg2rad(30), np.deg2rad(80)), rng.uniform(0, 2 * np.pi)
+        model.light_dir[sun] = -np.array(
+            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+        )
+        warmth = rng.uniform(-0.05, 0.08)
+        model.light_diffuse[sun] = rng.uniform(0.55, 0.9) * np.array([1.0 + warmth, 1.0, 1.0 - warmth])
+        model.vis.headlight.ambient[:] = rng.uniform(0.25, 0.45)
+        if self.camera_noise:  # exposure and white balance per episode, sensor noise per frame
+            gain = rng.uniform(0.85, 1.15) * rng.uniform(0.95, 1.05, 3)
+            self._lut = np.clip(np.arange(256)[None, :, None] * gain, 0, 255).astype(np.uint8)  # (1, 256, 3)
+            shape = (NOISE_BANK, len(CAMERAS), *self.image_size, 3)
+            self._noise = (rng.standard_normal(shape, np.float32) * rng.uniform(1.0, 5.0)).astype(np.int16)
+
+    def _initial_pose(
+        self, field: Field, task: Task, init: str, rng: np.random.Generator
+    ) -> tuple[float, ...]:
+        end = field.lane_end_x(task.start_lane)
+        s = self.init_noise_scale
+        if init == "in_row":  # the paper's: 3.5-4 m before the row end, +-0.13 m, +-5 deg
+            back, lateral, yaw = rng.uniform(3.5, 4.0), 0.13 * s, np.deg2rad(5.0) * s
+        else:  # row_end: the robot's front at the end of the row
+            back, lateral, yaw = rng.uniform(0.25, 0.5), 0.08 * s, np.deg2rad(5.0) * s
+        lateral = min(lateral, 0.2)
+        return (
+            float(end - back),
+            float(field.lane_y[task.start_lane] + rng.uniform(-lateral, lateral)),
+            float(rng.uniform(-yaw, yaw)),
+        )
+
+    def _update_contacts(self) -> bool:
+        """Track stalk contacts after one physics step; True if any stalk is touched."""
+        d, n = self.data, len(self._last_touch)
+        if not d.ncon:
+            return False
+        ids = d.contact.geom[: d.ncon].ravel() - self.world.plant_geom0
+        touching = np.unique(ids[(ids >= 0) & (ids < n)])
+        self._contacts += int(np.sum(d.time - self._last_touch[touching] > CONTACT_GAP_S))
+        self._last_touch[touching] = d.time
+        return bool(len(touching))
+
+    def _observation(self) -> dict[str, Any]:
+        images = self._camera_rig().render(self.world.model, self.data)
+        self._images = images
+        rng = self.np_random
+        if self.camera_noise:
+            toned = cv2.LUT(images.reshape(-1, images.shape[2], 3), self._lut).reshape(images.shape)
+            noisy = toned.astype(np.int16) + self._noise[int(rng.integers(NOISE_BANK))]
+            images = np.clip(noisy, 0, 255).astype(np.uint8)
+        self._measured = self.velocity + rng.normal(0.0, 1.0, 2) * self.odometry_noise
+        parts = {
+            "velocity": self._measured,
+            "heading": [self._heading],
+            "displacement": self._odometry_xy,
+            "goal": [1.0 if self.task.direction == "left" else -1.0, float(self.task.rows_to_skip)],
+        }
+        return {
+            "pixels": {cam: images[i] for i, cam in enumerate(CAMERAS)},
+            "agent_pos": np.concatenate([parts[f] for f in self.state_features]).astype(np.float32),
+        }
+
+    def _dead_reckon(self, dt: float) -> None:
+        """Advance the IMU heading and the odometry position by one control step of ``dt`` s."""
+        v, omega = self._measured
+        heading = self._heading + 0.5 * (omega + self._gyro_bias) * dt  # midpoint of the step
+        self._odometry_xy = self._odometry_xy + self._odometry_scale * v * dt * np.array(
+            [np.cos(heading), np.sin(heading)]
+        )
+        self._heading += (omega + self._gyro_bias) * dt
+
+    def _info(self, status, in_contact: bool, command: np.ndarray | None = None) -> dict[str, Any]:
+        termination = "success" if status.success else (status.failure or "")
+        return {
+            "is_success": bool(status.success),
+            "phase": PHASE_NAMES[Phase(status.phase)],
+            "lane": int(status.lane),
+            "pose": self.pose,
+            "velocity": self.velocity,
+            "command": np.zeros(2) if command is None else command,
+            "contacts": int(self._contacts),
+            "plants_hit": int(np.isfinite(self._last_touch).sum()),
+            "in_contact": bool(in_contact),
+            "distance": float(self._distance),
+            "termination": termination,
+            "task": self.task_description,
+        }

@@ -1,0 +1,110 @@
+"""Offscreen rendering of the robot's three cameras (and a bird's-eye view) with one GL context.
+
+The scene is updated once per frame and the three cameras are drawn side by side into one offscreen
+buffer that is read back once, which is cheaper on a CPU renderer than three `mujoco.Renderer` calls.
+The GL context is created on first use (so envs can be built in a parent process and used in
+forkserver workers) and the MuJoCo render context is rebuilt whenever the model changes (every reset).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from typing import Any
+
+import mujoco
+import numpy as np
+
+HIDDEN_GROUPS = (3,)
+"""Geom groups never drawn: colliders."""
+CORN_GROUP = 1
+"""Geom group of the corn meshes, hidden from above so the robot under the canopy stays visible."""
+
+
+def _gl_context(width: int, height: int):
+    """A GL context for the backend MUJOCO_GL names (default EGL), whatever was imported first."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    if backend in ("egl", "osmesa"):
+        return importlib.import_module(f"mujoco.{backend}").GLContext(width, height)
+    return mujoco.GLContext(width, height)
+
+
+class CameraRig:
+    """Renders named model cameras into (n, H, W, 3) uint8 arrays."""
+
+    def __init__(self, cameras: tuple[str, ...], height: int, width: int) -> None:
+        self.cameras, self.height, self.width = cameras, height, width
+        self._gl: Any = None
+        self._ctx: mujoco.MjrContext | None = None
+        self._model: mujoco.MjModel | None = None
+        self._scene: mujoco.MjvScene | None = None
+        self._option = mujoco.MjvOption()
+        for g in HIDDEN_GROUPS:
+            self._option.geomgroup[g] = 0
+        self._top_option = mujoco.MjvOption()
+        for g in (*HIDDEN_GROUPS, CORN_GROUP):
+            self._top_option.geomgroup[g] = 0
+        self._cams = [mujoco.MjvCamera() for _ in cameras]
+        self._free = mujoco.MjvCamera()
+        self._buffer: np.ndarray = np.empty(0, np.uint8)
+
+    def _bind(self, model: mujoco.MjModel) -> None:
+        if self._gl is None:
+            self._gl = _gl_context(model.vis.global_.offwidth, model.vis.global_.offheight)
+        self._gl.make_current()
+        if self._model is model:
+            return
+        if self._ctx is not None:
+            self._ctx.free()
+        self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 100)
+        for cam, name in zip(self._cams, self.cameras, strict=True):
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+            if cam.fixedcamid < 0:
+                raise ValueError(f"model has no camera named {name!r}")
+        self._model = model
+
+    def render(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """All cameras, as (n_cameras, H, W, 3) uint8."""
+        self._bind(model)
+        h, w, n = self.height, self.width, len(self.cameras)
+        mujoco.mjv_updateScene(
+            model, data, self._option, None, self._cams[0], mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        for i, cam in enumerate(self._cams):
+            if i:
+                mujoco.mjv_updateCamera(model, data, cam, self._scene)
+            mujoco.mjr_render(mujoco.MjrRect(i * w, 0, w, h), self._scene, self._ctx)
+        if self._buffer.size != h * n * w * 3:
+            self._buffer = np.empty((h, n * w, 3), np.uint8)
+        mujoco.mjr_readPixels(self._buffer, None, mujoco.MjrRect(0, 0, n * w, h), self._ctx)
+        return self._buffer[::-1].reshape(h, n, w, 3).transpose(1, 0, 2, 3).copy()
+
+    def render_birdseye(
+        self, model: mujoco.MjModel, data: mujoco.MjData, lookat: np.ndarray, distance: float, size: int
+    ) -> np.ndarray:
+        """A top-down view of the soil and robot centred on ``lookat``, as (size, size, 3) uint8, +x up."""
+        self._bind(model)
+        size = min(size, model.vis.global_.offheight, model.vis.global_.offwidth)
+        cam = self._free
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = lookat
+        cam.distance, cam.elevation, cam.azimuth = distance, -90.0, 0.0
+        mujoco.mjv_updateScene(
+            model, data, self._top_option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        mujoco.mjr_render(mujoco.MjrRect(0, 0, size, size), self._scene, self._ctx)
+        img = np.empty((size, size, 3), np.uint8)
+        mujoco.mjr_readPixels(img, None, mujoco.MjrRect(0, 0, size, size), self._ctx)
+        return img[::-1].copy()
+
+    def close(self) -> None:
+        if self._ctx is not None:
+            self._ctx.free()
+            self._ctx = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+        self._model = self._scene = None

@@ -1,0 +1,164 @@
+"""Builds the MuJoCo world for one generated field: scene + robot MJCF, ground, corn meshes, stalk colliders.
+
+Rendering on a CPU is draw-call bound, so each row's plants are merged into one visual mesh, while each
+stalk gets its own invisible capsule collider. Stalks are compliant: their contacts are soft springs
+(`STALK_TIMECONST`), so a stalk yields by a few centimetres like a bending stem and pushes back when
+released, without adding degrees of freedom to the simulation. The visual meshes do not bend.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from lerobot_rowturn.constants import CAMERAS
+from lerobot_rowturn.envs import SCENE_XML
+from lerobot_rowturn.sim import corn
+from lerobot_rowturn.sim.field import Field
+
+STALK_TIMECONST = 0.2
+"""Time constant (s) of a mature stalk's contact spring (MuJoCo solref, critically damped): under the
+robot's full traction a mature row yields about 3 cm and pushes back; younger, thinner plants are
+softer (time constant grows as 1 / (height / MATURE_HEIGHT)), so V6 corn gives way."""
+MATURE_HEIGHT = 2.4
+STALK_SOLIMP = [0.9, 0.95, 0.001, 0.5, 2.0]
+STALK_COLLIDER_HEIGHT = 0.45
+"""Stalks collide up to this height (m); the robot is 0.33 m tall."""
+GROUND_MARGIN = 3.0
+
+
+@dataclass(frozen=True)
+class World:
+    """A compiled model and the indices the env needs."""
+
+    model: mujoco.MjModel
+    field: Field
+    plant_geom0: int
+    """Geom id of plant 0's collider; plant ``i`` is geom ``plant_geom0 + i``."""
+
+
+def _soil_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
+    """Tileable soil: brown base, smooth blotches and grain noise."""
+    base = np.array([0.42, 0.33, 0.24]) * rng.uniform(0.8, 1.15)
+    freq = np.fft.fftfreq(size)
+    fx, fy = np.meshgrid(freq, freq)
+    spectrum = 1.0 / (1e-3 + np.hypot(fx, fy)) ** 1.6
+    noise = np.real(np.fft.ifft2(spectrum * np.exp(2j * np.pi * rng.uniform(size=(size, size)))))
+    noise = (noise - noise.mean()) / noise.std()
+    grain = rng.normal(0.0, 1.0, (size, size))
+    shade = 1.0 + 0.18 * noise + 0.08 * grain
+    img = np.clip(base[None, None, :] * shade[..., None], 0, 1)
+    return (img * 255).astype(np.uint8)
+
+
+def _ground_heights(rng: np.random.Generator, nrow: int, ncol: int) -> np.ndarray:
+    """Smooth bumps in [0, 1] on an (nrow, ncol) grid."""
+    coarse = rng.uniform(0, 1, (nrow // 8 + 2, ncol // 8 + 2))
+    rows = np.linspace(0, coarse.shape[0] - 1, nrow)
+    cols = np.linspace(0, coarse.shape[1] - 1, ncol)
+    tmp = np.array([np.interp(cols, np.arange(coarse.shape[1]), r) for r in coarse])
+    out = np.array([np.interp(rows, np.arange(coarse.shape[0]), c) for c in tmp.T]).T
+    return (out - out.min()) / max(np.ptp(out), 1e-9)
+
+
+def build_world(
+    field: Field,
+    rng: np.random.Generator,
+    *,
+    image_size: tuple[int, int],
+    camera_hfov_deg: float,
+    birdseye_size: int,
+) -> World:
+    """Compile the scene for ``field``; ``image_size`` is the cameras' (height, width)."""
+    spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+    height, width = image_size
+    spec.visual.global_.offwidth = max(3 * width + birdseye_size, 640)
+    spec.visual.global_.offheight = max(height, birdseye_size, 480)
+    fovy = np.rad2deg(2 * np.arctan(np.tan(np.deg2rad(camera_hfov_deg) / 2) * height / width))
+    for name in CAMERAS:
+        spec.camera(name).fovy = float(fovy)
+
+    cfg = field.config
+    x0, x1 = -GROUND_MARGIN, field.far_x + 3 * cfg.row_spacing + GROUND_MARGIN
+    y0, y1 = field.row_y[0] - GROUND_MARGIN, field.row_y[-1] + GROUND_MARGIN
+    ncol, nrow = int((x1 - x0) / 0.1) + 1, int((y1 - y0) / 0.1) + 1
+    bumps = _ground_heights(rng, nrow, ncol)
+    soil_rgb = _soil_texture(rng)  # written into the compiled model below, faster than through the spec
+    spec.add_texture(
+        name="soil",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT,
+        width=soil_rgb.shape[1],
+        height=soil_rgb.shape[0],
+        rgb1=[0.4, 0.3, 0.2],
+    )
+    soil = spec.add_material(name="soil", texrepeat=[0.6 * (x1 - x0), 0.6 * (y1 - y0)], specular=0.05)
+    soil.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "soil"
+    spec.add_hfield(
+        name="ground",
+        size=[(x1 - x0) / 2, (y1 - y0) / 2, max(cfg.ground_roughness, 1e-4), 0.1],
+        nrow=nrow,
+        ncol=ncol,
+        userdata=bumps.ravel().tolist(),
+    )
+    # The hfield's zero is at its lowest point: sink it so the mean surface is at z = 0. It only collides:
+    # drawing its ~20k triangles would cost more than the whole field, so a textured plane shows the soil.
+    z_offset = -max(cfg.ground_roughness, 1e-4) * float(bumps.mean())
+    spec.worldbody.add_geom(
+        name="ground",
+        type=mujoco.mjtGeom.mjGEOM_HFIELD,
+        hfieldname="ground",
+        pos=[(x0 + x1) / 2, (y0 + y1) / 2, z_offset],
+        contype=1,
+        conaffinity=1,
+        friction=[0.9, 0.02, 0.001],
+        group=3,
+    )
+    spec.worldbody.add_geom(
+        name="soil",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[(x1 - x0) / 2, (y1 - y0) / 2, 1.0],
+        pos=[(x0 + x1) / 2, (y0 + y1) / 2, 0.0],
+        material="soil",
+        contype=0,
+        conaffinity=0,
+        group=2,
+    )
+
+    plants = field.plants
+    variety = next(v for v in corn.VARIETIES if v.name == field.variety)
+    material = corn.add_corn_assets(spec)
+    for r in np.unique(plants.row):
+        idx = np.flatnonzero(plants.row == r)
+        traits = [
+            corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx
+        ]
+        mesh = corn.row_mesh(traits, plants.xy[idx], plants.yaw[idx], rng)
+        corn.add_mesh_geom(spec, f"corn_row{r}", mesh, material)
+
+    for i, ((x, y), h) in enumerate(zip(plants.xy, plants.height, strict=True)):
+        top = min(STALK_COLLIDER_HEIGHT, 0.8 * float(h))
+        timeconst = STALK_TIMECONST / max(min(float(h) / MATURE_HEIGHT, 1.0), 0.3)
+        spec.worldbody.add_geom(
+            name=f"stalk{i}",
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            fromto=[x, y, 0.0, x, y, top],
+            size=[0.02, 0, 0],
+            contype=0,
+            conaffinity=2,
+            group=3,
+            friction=[0.3, 0.005, 0.0001],
+            solref=[timeconst, 1.0],
+            solimp=STALK_SOLIMP,
+            rgba=[0.3, 0.5, 0.2, 1],
+        )
+    model = spec.compile()
+    # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
+    mujoco.mj_clearCache(mujoco.mj_getCache())
+    tex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "soil")
+    adr = model.tex_adr[tex]
+    model.tex_data[adr : adr + soil_rgb.size] = soil_rgb.ravel()
+    plant_geom0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "stalk0") if len(plants) else model.ngeom
+    return World(model=model, field=field, plant_geom0=plant_geom0)
