@@ -15,7 +15,7 @@ CHECK_PYTHON = test -n "$(PYTHON)" && "$(PYTHON)" $(IS_PY312) || { \
 	"Install Python 3.12 (e.g. 'sudo apt install python3.12 python3.12-venv' or 'pyenv install 3.12')" \
 	"or name one: make test PYTHON=/path/to/python3.12" >&2; exit 1; }
 
-.PHONY: setup test lint bench print-python
+.PHONY: setup test test-fast lint typecheck bench print-python
 
 setup: $(VENV)/.installed
 
@@ -33,9 +33,17 @@ $(VENV)/.installed: pyproject.toml
 test: setup
 	MUJOCO_GL=egl $(VENV)/bin/pytest -q
 
+# Everything but the tests marked slow (lerobot-train, the hub server, killed workers, many episodes).
+test-fast: setup
+	MUJOCO_GL=egl $(VENV)/bin/pytest -q -m "not slow"
+
 lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+# mypy on the files named in pyproject.toml's [tool.mypy] (the sim layer at least).
+typecheck: setup
+	$(VENV)/bin/python -m mypy
 
 bench: setup
 	MUJOCO_GL=egl $(VENV)/bin/python -m benchmarks

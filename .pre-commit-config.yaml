@@ -1,0 +1,21 @@
+# Install pre-commit as a tool (`pipx install pre-commit`: its virtualenv needs a newer `packaging` than LeRobot
+# allows in the venv), then `pre-commit install`; the hooks run the venv's ruff and mypy, pinned in pyproject.toml.
+repos:
+  - repo: local
+    hooks:
+      - id: ruff-check
+        name: ruff check
+        entry: .venv/bin/ruff check --force-exclude
+        language: system
+        types_or: [python, pyi]
+      - id: ruff-format
+        name: ruff format
+        entry: .venv/bin/ruff format --force-exclude --check
+        language: system
+        types_or: [python, pyi]
+      - id: mypy
+        name: mypy (sim layer)
+        entry: .venv/bin/python -m mypy
+        language: system
+        pass_filenames: false
+        files: ^lerobot_rowturn/(sim/|constants\.py)
