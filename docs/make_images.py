@@ -5,6 +5,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lerobot_rowturn.constants import VIEW_ORDER
 from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 OUT = Path(__file__).parent
@@ -17,7 +18,7 @@ def main() -> None:
             preset, image_height=192, image_width=256, camera_noise=False, render_mode="rgb_array"
         )
         obs, _ = env.reset(seed=seed, options={"initial_condition": init})
-        cams = [obs["pixels"][c] for c in ("left", "front", "right")]
+        cams = [obs["pixels"][c] for c in VIEW_ORDER]
         view = np.concatenate([*cams, env.birdseye(192)], axis=1)
         label = f"{preset} preset, {env.task_description}, {init}: left | front | right | bird's-eye"
         cv2.putText(view, label, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)

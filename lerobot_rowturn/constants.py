@@ -2,6 +2,8 @@
 
 CAMERAS = ("front", "left", "right")
 """The robot's cameras, in the order of the MJCF, the env's ``pixels`` and the raw episodes' videos."""
+VIEW_ORDER = ("left", "front", "right")
+"""The cameras side by side as a person looks through them (`env.render`, the teleop window, docs)."""
 IMAGE_SIZE = (96, 128)
 """Default camera image (height, width) in pixels, in the env, the stages and the LeRobot config."""
 MAX_EPISODE_STEPS = 300

@@ -22,6 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from lerobot_rowturn.cli import options
+from lerobot_rowturn.constants import VIEW_ORDER
 
 MAX_STEPS = 600
 """A person's step limit per episode: a minute at 10 Hz, twice the env's time limit."""
@@ -293,7 +294,7 @@ class TeleopSession:
         screen = self.screen
         screen.fill(PANEL)
         x = 0
-        for cam in ("left", "front", "right"):
+        for cam in VIEW_ORDER:
             image = obs["pixels"][cam]
             h, w = image.shape[:2]
             size = (round(w * CAMERA_HEIGHT_PX / h), CAMERA_HEIGHT_PX)

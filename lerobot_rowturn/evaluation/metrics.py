@@ -30,7 +30,8 @@ from lerobot_rowturn.sim.field import Field, FieldConfig, Plants
 from lerobot_rowturn.sim.task import WRONG_LANE_DEPTH, Phase, RowTurnRules, Task, wrap_angle
 
 Z95 = 1.959963984540054
-SEGMENTS = ("start_row", "turn", "target_row")
+TRACKING_PHASES = ("start_row", "turn", "target_row")
+"""The parts of an episode whose tracking errors are reported (the task phases, the turn named short)."""
 BREAKDOWNS = ("initial_condition", "direction", "rows_to_skip")
 
 
@@ -162,7 +163,7 @@ MEANS = (
     "turn_time_s",
     "headland_depth_used_m",
     "path_length_m",
-    *(f"{s}_{k}" for s in SEGMENTS for k in ("xte_mean_m", "xte_max_m", "heading_err_mean_deg")),
+    *(f"{s}_{k}" for s in TRACKING_PHASES for k in ("xte_mean_m", "xte_max_m", "heading_err_mean_deg")),
 )
 
 
@@ -228,8 +229,8 @@ def _row(label: str, s: dict[str, Any]) -> str:
         _num(s["turn_time_s_mean"], 1),
         _num(s["headland_depth_used_m_mean"]),
         _num(s["path_length_m_mean"]),
-        *(_num(s[f"{seg}_xte_mean_m_mean"], 3) for seg in SEGMENTS),
-        *(_num(s[f"{seg}_heading_err_mean_deg_mean"], 1) for seg in SEGMENTS),
+        *(_num(s[f"{seg}_xte_mean_m_mean"], 3) for seg in TRACKING_PHASES),
+        *(_num(s[f"{seg}_heading_err_mean_deg_mean"], 1) for seg in TRACKING_PHASES),
     ]
     return "| " + " | ".join(cells) + " |"
 

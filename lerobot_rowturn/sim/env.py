@@ -11,7 +11,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE
+from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, VIEW_ORDER
 from lerobot_rowturn.sim.field import Field, generate_field, make_field_config
 from lerobot_rowturn.sim.render import CameraRig
 from lerobot_rowturn.sim.robot import OMEGA_MAX, V_MAX, velocity_indices, wheel_speeds
@@ -294,7 +294,7 @@ class CornRowTurnEnv(gym.Env):
             return None
         h, w = self.image_size
         scale = max(1, 192 // h)
-        cams = np.concatenate([self._images[1], self._images[0], self._images[2]], axis=1)
+        cams = np.concatenate([self._images[CAMERAS.index(cam)] for cam in VIEW_ORDER], axis=1)
         frame = cv2.resize(cams, (3 * w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
         if self.render_birdseye:
             frame = np.concatenate([frame, self.birdseye(h * scale)], axis=1)
