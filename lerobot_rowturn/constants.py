@@ -8,5 +8,8 @@ IMAGE_SIZE = (96, 128)
 """Default camera image (height, width) in pixels, in the env, the stages and the LeRobot config."""
 MAX_EPISODE_STEPS = 300
 """30 s at 10 Hz: a skip-one turn at 0.5 m/s takes about 20 s."""
+RANDOM = "random"
+"""The value of a direction or initial condition that draws one per episode (``both``: an older alias)."""
+RANDOM_ALIASES = (RANDOM, "both")
 SEGMENTS = {"normal": 0, "perturbation": 1, "crash": 2, "recovery": 3}
 """Per-step label of what a controller was doing (a `Decision`'s ``segment``), stored as its code."""

@@ -10,7 +10,6 @@ import pytest
 from lerobot_rowturn.cli import build_parser, main
 from lerobot_rowturn.cli.evaluate import _env_config
 from lerobot_rowturn.cli.quickstart import train_command
-from lerobot_rowturn.plugin.config import BOTH
 
 SMALL = ["--mpc-episodes", "2", "--teleop-episodes", "1", "--train-steps", "2", "--eval-episodes", "1"]
 
@@ -66,4 +65,18 @@ def test_eval_says_random_for_drawn_per_episode_and_takes_both_as_an_alias(tmp_p
     args = build_parser().parse_args(argv)
     assert args.direction == args.initial_condition == "random"
     cfg = _env_config(args, 48, 64, None, ["velocity"])
-    assert cfg.direction == cfg.initial_condition == BOTH
+    assert cfg.direction == cfg.initial_condition == "random"
+    assert cfg.gym_kwargs["direction"] == ["left", "right"]
+    assert cfg.gym_kwargs["initial_condition"] == ["in_row", "row_end"]
+
+
+def test_lerobot_config_takes_random_and_the_older_both():
+    from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig
+
+    for given in ("random", "both"):
+        kwargs = CornRowTurnEnvConfig(direction=given, initial_condition=given).gym_kwargs
+        assert kwargs["direction"] == ["left", "right"] and kwargs["initial_condition"] == [
+            "in_row",
+            "row_end",
+        ]
+    assert CornRowTurnEnvConfig().initial_condition == "random"

@@ -19,15 +19,15 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.constants import IMAGE_SIZE, MAX_EPISODE_STEPS
+from lerobot_rowturn.constants import IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
 EPISODES_FILE = "episodes.jsonl"
 
 
 def _random_alias(text: str) -> str:
-    """``both`` (the older name, and the LeRobot env config's) means ``random``: drawn per episode."""
-    return "random" if text == "both" else text
+    """``both`` (the older name) means ``random``: drawn per episode."""
+    return RANDOM if text in RANDOM_ALIASES else text
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,15 +70,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _env_config(
     args: argparse.Namespace, height: int, width: int, metrics_path: Path | None, state: list[str]
 ) -> Any:
-    from lerobot_rowturn.plugin.config import BOTH, CornRowTurnEnvConfig
+    from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig
 
     return CornRowTurnEnvConfig(
         state_features=state,
         episode_length=args.episode_length,
         preset=args.preset,
-        direction=BOTH if args.direction == "random" else args.direction,
+        direction=args.direction,
         rows_to_skip=args.rows_to_skip,
-        initial_condition=BOTH if args.initial_condition == "random" else args.initial_condition,
+        initial_condition=args.initial_condition,
         init_noise_scale=args.init_noise_scale,
         image_height=height,
         image_width=width,

@@ -5,11 +5,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from lerobot_rowturn.constants import IMAGE_SIZE
+from lerobot_rowturn.constants import IMAGE_SIZE, RANDOM
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
-RANDOM = "random"
-"""The value of ``--direction`` and ``--initial-condition`` that draws one per episode."""
 DIRECTIONS = ("left", "right")
 INITIAL_CONDITIONS = ("in_row", "row_end")
 

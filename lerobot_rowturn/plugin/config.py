@@ -19,11 +19,10 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_rowturn import ENV_ID
-from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS
+from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
 from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
 from lerobot_rowturn.sim.env import PAPER_STATE, state_names
 
-BOTH = "both"
 POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "paper")
 
 
@@ -53,7 +52,8 @@ class CornRowTurnEnvConfig(EnvConfig):
     ``observation.state`` (the ``state_features``, by default the measured ``[v, omega]``); action
     ``[v, omega]``.
 
-    ``direction`` and ``initial_condition`` take one value or ``both`` (drawn per episode).
+    ``direction`` and ``initial_condition`` take one value or ``random`` (drawn per episode; ``both``, the
+    older name, is an alias, so older checkpoints' configs still load).
     """
 
     task: str | None = ENV_ID
@@ -63,7 +63,7 @@ class CornRowTurnEnvConfig(EnvConfig):
     direction: str = "left"
     rows_to_skip: int = 1
     start_lane: int | None = None
-    initial_condition: str = BOTH
+    initial_condition: str = RANDOM
     init_noise_scale: float = 1.0
     image_height: int = IMAGE_SIZE[0]
     image_width: int = IMAGE_SIZE[1]
@@ -105,11 +105,11 @@ class CornRowTurnEnvConfig(EnvConfig):
     def gym_kwargs(self) -> dict[str, Any]:
         return {
             "preset": self.preset,
-            "direction": ["left", "right"] if self.direction == BOTH else self.direction,
+            "direction": ["left", "right"] if self.direction in RANDOM_ALIASES else self.direction,
             "rows_to_skip": self.rows_to_skip,
             "start_lane": self.start_lane,
             "initial_condition": (
-                ["in_row", "row_end"] if self.initial_condition == BOTH else self.initial_condition
+                ["in_row", "row_end"] if self.initial_condition in RANDOM_ALIASES else self.initial_condition
             ),
             "init_noise_scale": self.init_noise_scale,
             "control_hz": self.fps,
