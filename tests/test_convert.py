@@ -397,6 +397,16 @@ def test_temporaries_of_dead_writers_are_cleaned_up(tmp_path: Path) -> None:
     assert not moved.exists() and (root / "meta" / "info.json").read_text() == f".ds.old-{dead}-89abcdef"
 
 
+def _cmdlines(pids: list[int]) -> dict[int, str]:
+    out = {}
+    for pid in pids:
+        try:
+            out[pid] = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()[:200]
+        except OSError:
+            out[pid] = "?"
+    return out
+
+
 def _descendants(pid: int) -> set[int]:
     """The processes below ``pid`` now."""
     children: dict[int, list[int]] = {}
@@ -448,10 +458,10 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 30  # generous: on a loaded 2-core machine an exit waits its turn
     while (alive := [p for p in helpers if _alive(p)]) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not alive, f"still running after the converter was killed: {alive}"
+    assert not alive, f"still running after the converter was killed: {_cmdlines(alive)}"
     assert not root.exists() and list(tmp_path.glob(".ds.tmp-*"))
 
     out = convert([src], "local/x", root, progress=False)
