@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage
+from lerobot_rowturn.cli.stages import commands_as_run, last_checkpoint, lerobot_train, run_rowturn, stage
 
 TASK = ["--direction", "left", "--rows-to-skip", "1"]
 
@@ -128,9 +128,7 @@ def _report(out: Path, stages: dict[str, dict[str, Any]]) -> Path:
         "",
         "Quickstart commands, as run:",
         "",
-        "```bash",
-        *[s["command"] for s in stages.values() if s.get("command")],
-        "```",
+        *commands_as_run(stages),
         "",
     ]
     report = out / "REPORT.md"

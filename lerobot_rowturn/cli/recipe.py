@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage
+from lerobot_rowturn.cli.stages import commands_as_run, last_checkpoint, lerobot_train, run_rowturn, stage
 
 RECIPE = "cpu-turn"
 TASK = ["--direction", "left", "--rows-to-skip", "1"]
@@ -109,7 +109,9 @@ def learning_curve_figure(curve: list[dict[str, Any]], final: dict[str, Any], pa
     return path
 
 
-def _report(out: Path, stages: dict[str, Any], curve: list[dict[str, Any]], config: dict) -> Path:
+def _report(
+    out: Path, stages: dict[str, dict[str, Any]], curve: list[dict[str, Any]], config: dict, eval_seed: int
+) -> Path:
     final = curve[-1]
     rows = []
     for c in curve:
@@ -121,12 +123,11 @@ def _report(out: Path, stages: dict[str, Any], curve: list[dict[str, Any]], conf
         rows.append(
             f"| {c['step']} | {o['successes']}/{o['episodes']} [{ci[0]:.2f}, {ci[1]:.2f}] | {per_init} |"
         )
-    commands = [s["command"] for s in stages.values() if isinstance(s, dict) and s.get("command")]
     lines = [
         "# lerobot-rowturn CPU recipe report",
         "",
         f"Policy: stock LeRobot diffusion, `{RECIPE}` config, state `{config['env']['state_features']}`, "
-        f"{final['step']} steps. Held-out seeds from {stages['eval_seed']} ({final['episodes']} episodes), "
+        f"{final['step']} steps. Held-out seeds from {eval_seed} ({final['episodes']} episodes), "
         "turn left, skip 1 row, both initial conditions.",
         "",
         "![learning curve](learning_curve.png)",
@@ -147,9 +148,7 @@ def _report(out: Path, stages: dict[str, Any], curve: list[dict[str, Any]], conf
         "",
         "## Commands, as run",
         "",
-        "```bash",
-        *commands,
-        "```",
+        *commands_as_run(stages),
         "",
     ]
     report = out / "REPORT.md"
@@ -166,7 +165,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     steps = args.steps or config["steps"]
     save_freq = args.save_freq or config["save_freq"]
     state = ",".join(config["env"]["state_features"])
-    stages: dict[str, Any] = {"eval_seed": args.eval_seed}
+    stages: dict[str, dict[str, Any]] = {}
     sources = (
         ("mpc", "mpc", args.mpc_episodes, []),
         ("dart", "mpc", args.dart_episodes, ["--perturb", "dart"]),
@@ -230,7 +229,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     mpc_metrics = json.loads((out / "eval" / "mpc" / "metrics.json").read_text())["overall"]
     learning_curve_figure(curve, {"policy": final["overall"], "MPC": mpc_metrics}, out / "learning_curve.png")
     (out / "learning_curve.json").write_text(json.dumps(curve, indent=2) + "\n")
-    report = _report(out, stages, curve, config)
+    report = _report(out, stages, curve, config, args.eval_seed)
     return {
         "report": str(report),
         "checkpoint": stages["train"]["checkpoint"],

@@ -72,6 +72,11 @@ def run_rowturn(name: str, argv: list[str]) -> dict[str, Any]:
     return {**args._run(args), "command": shlex.join(["rowturn", name, *argv])}
 
 
+def commands_as_run(stages: dict[str, dict[str, Any]]) -> list[str]:
+    """A Markdown code block of every stage's pasteable command, in the order the stages ran."""
+    return ["```bash", *[s["command"] for s in stages.values() if s.get("command")], "```"]
+
+
 def lerobot_train_program() -> str:
     """``lerobot-train`` beside this interpreter (the venv's, even when it is not on PATH)."""
     beside = Path(sys.executable).with_name("lerobot-train")
