@@ -469,6 +469,31 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
     _no_leftovers(root)
 
 
+def test_state_selection_keeps_the_named_entries(raw: dict[str, Path], tmp_path: Path) -> None:
+    """One collection with every state feature serves datasets of fewer, in the order asked for."""
+    recorded = read_episode(list_episodes(raw["full"])[0])
+    names = recorded.meta["state_names"]
+    keep = ["heading", "v", "omega"]
+    root = tmp_path / "ds"
+    summary = convert([raw["full"]], "local/x", root, state=keep, progress=False)
+    assert summary["frames"] == recorded.num_frames
+    info = json.loads((root / "meta/info.json").read_text())
+    assert info["features"]["observation.state"]["names"] == keep
+    want = recorded.steps["state"][:, [names.index(n) for n in keep]].astype(np.float32)
+    np.testing.assert_array_equal(np.stack(_columns(_open(root))["observation.state"]), want)
+    assert "| `heading` |" in (root / "README.md").read_text()
+
+    with pytest.raises(ValueError, match="cannot append state"):
+        convert([raw["mpc"]], "local/x", root, state=["v", "omega"], mode="append", progress=False)
+    with pytest.raises(EpisodeError, match="lacks \\['heading'\\]") as err:
+        convert([raw["mpc"]], "local/x", tmp_path / "paper", state=["v", "heading"], progress=False)
+    assert err.value.field == "state_names"
+    with pytest.raises(ValueError, match="each kept entry once"):
+        convert([raw["full"]], "local/x", tmp_path / "twice", state=["v", "v"], progress=False)
+    assert not (tmp_path / "paper").exists() and not (tmp_path / "twice").exists()
+    _no_leftovers(root)
+
+
 def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: Path) -> None:
     import inspect
 

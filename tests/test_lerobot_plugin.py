@@ -218,9 +218,11 @@ def test_rowturn_eval_policy(checkpoint, tmp_path):
         "--episodes=1",
         "--batch-size=1",
         "--episode-length=10",
+        "--policy.n_action_steps=3",
         f"--out={tmp_path}",
     ]
     summary = _rowturn_eval(argv)
+    assert "'n_action_steps': 3" in (tmp_path / "lerobot_eval.log").read_text()
     assert summary["episodes"] == 1 and summary["success_rate"] in (0.0, 1.0)
     overall = json.loads((tmp_path / "lerobot_eval/eval_info.json").read_text())["overall"]
     assert overall["pc_success"] == 100 * summary["success_rate"]

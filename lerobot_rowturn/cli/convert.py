@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--sources", help=f"comma-separated sources to keep, of {','.join(SOURCES)}")
     parser.add_argument(
+        "--state",
+        help="comma-separated observation.state entries to keep, e.g. v,omega (default: all recorded)",
+    )
+    parser.add_argument(
         "--vcodec", choices=VCODECS, help="video codec (default: h264, or the dataset's own with --append)"
     )
     parser.add_argument("--crf", type=int, help=f"video quality, lower is better (default: {DEFAULT_CRF})")
@@ -58,7 +62,9 @@ def _command_line(args: argparse.Namespace) -> str:
         f"--workers={args.workers}",
     ]
     parts += [
-        f"--{k}={getattr(args, k)}" for k in ("sources", "vcodec", "crf") if getattr(args, k) is not None
+        f"--{k}={getattr(args, k)}"
+        for k in ("sources", "state", "vcodec", "crf")
+        if getattr(args, k) is not None
     ]
     flags = ("only_success", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
@@ -73,6 +79,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         only_success=args.only_success,
         crash_segments=args.crash_segments,
         sources=args.sources.split(",") if args.sources else None,
+        state=[n.strip() for n in args.state.split(",")] if args.state else None,
         vcodec=args.vcodec,
         crf=args.crf,
         workers=args.workers,

@@ -60,6 +60,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=lambda text: [v.strip() for v in text.split(",") if v.strip()],
         help="what observation.state holds (default: the checkpoint's training env, else velocity)",
     )
+    parser.add_argument(
+        "--policy.n_action_steps",
+        dest="n_action_steps",
+        type=int,
+        help="actions executed per predicted chunk before re-planning (default: the checkpoint's)",
+    )
     parser.add_argument("--batch-size", type=int, default=2, help="lerobot-eval's parallel envs")
     parser.add_argument("--device", default="cpu", help="policy device (cpu, cuda)")
     parser.add_argument(
@@ -132,6 +138,7 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         "lerobot.scripts.lerobot_eval",
         f"--policy.path={args.policy_path}",
         f"--policy.device={args.device}",
+        *([f"--policy.n_action_steps={args.n_action_steps}"] if args.n_action_steps else []),
         "--env.type=cornrowturn",
         *(f"--env.{k}={v}" for k, v in env_flags.items()),
         f"--eval.n_episodes={args.episodes}",
@@ -194,6 +201,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.episodes < 1:
         raise ValueError("--episodes must be >= 1")
+    if args.n_action_steps is not None and (args.n_action_steps < 1 or not args.policy_path):
+        raise ValueError("--policy.n_action_steps must be >= 1 and needs --policy.path")
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / EPISODES_FILE).unlink(missing_ok=True)

@@ -62,6 +62,8 @@ class _Item:
 
     episode: Episode
     runs: list[tuple[int, int]]
+    state_columns: list[int] | None = None
+    """Which of the episode's recorded state entries the dataset keeps (None: all)."""
 
 
 @dataclass
@@ -88,10 +90,12 @@ def _bad(err: EpisodeError) -> dict[str, str]:
     return {"episode": str(err.path), "field": err.field, "problem": err.problem}
 
 
-def frame_columns(ep: Episode) -> dict[str, np.ndarray]:
-    """The episode's non-image features as (num_frames, size) arrays of the feature dtype."""
+def frame_columns(ep: Episode, state_columns: list[int] | None = None) -> dict[str, np.ndarray]:
+    """The episode's non-image features as (num_frames, size) arrays of the feature dtype; ``state_columns``
+    picks the recorded state entries to keep (None: all)."""
     s, n = ep.steps, ep.num_frames
-    cols = {"observation.state": s["state"].astype(np.float32), "action": s["action"].astype(np.float32)}
+    state = s["state"] if state_columns is None else s["state"][:, state_columns]
+    cols = {"observation.state": state.astype(np.float32), "action": s["action"].astype(np.float32)}
     for raw, (name, dtype, size, _, _) in EXTRAS.items():
         cols[name] = s[raw].astype(dtype).reshape(n, size)
     return cols
@@ -139,7 +143,7 @@ def _write(ds: Any, items: Iterable[_Item], skip_bad: bool, command: str, bar: A
             if bar is not None:
                 bar.update(sum(b - a for a, b in item.runs))
             continue
-        cols, task = frame_columns(ep), ep.meta["task_string"]
+        cols, task = frame_columns(ep, item.state_columns), ep.meta["task_string"]
         for part, (a, b) in enumerate(item.runs):
             index = ds.meta.total_episodes
             for t in range(a, b):
@@ -358,6 +362,7 @@ def _scan(
     fps: int | None,
     shape: tuple[int, ...] | None,
     state: tuple[str, ...] | None,
+    state_subset: bool,
     only_success: bool,
     drop_crash: bool,
     sources: Sequence[str] | None,
@@ -367,7 +372,8 @@ def _scan(
     """Read and check every raw episode's metadata and steps (cheap; videos are decoded while writing).
 
     ``fps``, ``shape`` and the ``state`` names are the dataset's, or None to take them from the first
-    good episode. Episodes whose `_identity` is in ``seen`` (those in the dataset) or met before are
+    good episode; with ``state_subset`` each episode must hold the ``state`` entries among others, and
+    only those are kept. Episodes whose `_identity` is in ``seen`` (those in the dataset) or met before are
     duplicates."""
     scan = _Scan()
     for raw_dir in raw_dirs:
@@ -384,9 +390,13 @@ def _scan(
                     got = tuple(meta["image_shape"])
                     problem = f"is {got}, but the dataset's images are {shape} (one dataset, one image size)"
                     raise EpisodeError(path, "image_shape", problem)
-                state = state or tuple(state_names(meta))
-                if tuple(state_names(meta)) != state:
-                    problem = f"is {state_names(meta)}, but the dataset's state is {list(state)}"
+                names = state_names(meta)
+                state = state or tuple(names)
+                if state_subset and (missing := [n for n in state if n not in names]):
+                    problem = f"is {names}, which lacks {missing} of the dataset's state {list(state)}"
+                    raise EpisodeError(path, "state_names", problem)
+                if not state_subset and tuple(names) != state:
+                    problem = f"is {names}, but the dataset's state is {list(state)}"
                     raise EpisodeError(path, "state_names", problem)
             except EpisodeError as e:
                 if not skip_bad:
@@ -408,7 +418,8 @@ def _scan(
             if not runs:
                 scan.filtered["all_crash"] += 1
                 continue
-            scan.items.append(_Item(ep, runs))
+            columns = [names.index(n) for n in state] if state_subset else None
+            scan.items.append(_Item(ep, runs, columns))
     if not scan.items:
         dirs = [str(d) for d in raw_dirs]
         raise ValueError(
@@ -451,6 +462,7 @@ def convert(
     only_success: bool = False,
     crash_segments: Literal["keep", "drop"] = "keep",
     sources: Sequence[str] | None = None,
+    state: Sequence[str] | None = None,
     vcodec: str | None = None,
     crf: int | None = None,
     workers: int = 1,
@@ -467,9 +479,12 @@ def convert(
     add episodes to it (``append``: features, fps and video settings must match; ``vcodec`` and ``crf``
     default to the dataset's; raw episodes already in it are skipped as duplicates). Only a dataset this
     converter wrote, holding none of ``raw_dirs``, is replaced or appended to. A new dataset defaults to
-    h264. ``workers > 1`` writes shards in forkserver processes (which exit with this one, even when it
-    is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
-    ``if __name__ == "__main__":`` guard). Returns the run's summary, which lists skipped ``duplicates``.
+    h264. ``state`` names the recorded ``observation.state`` entries to keep, in that order (None: all,
+    and every episode must record the same): one collection then serves datasets of fewer state features
+    (``["v", "omega"]``, the paper's). ``workers > 1`` writes shards in forkserver processes (which exit
+    with this one, even when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a
+    calling script needs the ``if __name__ == "__main__":`` guard). Returns the run's summary, which
+    lists skipped ``duplicates``.
 
     Raises:
         EpisodeError: a raw episode is bad (unless ``skip_bad``); ``root`` is left untouched.
@@ -485,6 +500,8 @@ def convert(
         raise ValueError(f"unknown source(s) {sorted(unknown)}; sources are {list(SOURCES)}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if state is not None and (not state or len(set(state)) != len(state)):
+        raise ValueError(f"state must name each kept entry once, got {list(state)}")
     root = Path(root).absolute()
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
@@ -500,17 +517,31 @@ def convert(
     append = mode == "append" and root.exists()
     start = time.perf_counter()
 
-    fps = shape = state = None
+    fps = shape = None
+    state_subset = state is not None
+    state = tuple(state) if state is not None else None
     old_rows: list[dict[str, Any]] = []
     if append:
         info, encoder, old_rows = _existing(root, vcodec, crf)
         fps, shape = info["fps"], tuple(info["features"]["observation.images.front"]["shape"])
-        state = tuple(info["features"]["observation.state"]["names"])
+        names = tuple(info["features"]["observation.state"]["names"])
+        if state is not None and tuple(state) != names:
+            raise ValueError(f"cannot append state {list(state)} to {root}, whose state is {list(names)}")
+        state = names
     else:
         encoder = encoder_config(vcodec or "h264", crf)
     seen = {_identity(row) for row in old_rows}
     scan, fps, shape, state = _scan(
-        raw_dirs, fps, shape, state, only_success, crash_segments == "drop", sources, skip_bad, seen
+        raw_dirs,
+        fps,
+        shape,
+        state,
+        state_subset,
+        only_success,
+        crash_segments == "drop",
+        sources,
+        skip_bad,
+        seen,
     )
     items = scan.items
 
