@@ -492,16 +492,7 @@ def convert(
         ValueError: bad options, a ``root`` that is not ours to replace, an incompatible dataset to append
             to, or nothing to convert.
     """
-    from tqdm import tqdm
-
-    if crash_segments not in ("keep", "drop"):
-        raise ValueError(f"crash_segments must be 'keep' or 'drop', got {crash_segments!r}")
-    if sources is not None and (unknown := set(sources) - set(SOURCES)):
-        raise ValueError(f"unknown source(s) {sorted(unknown)}; sources are {list(SOURCES)}")
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    if state is not None and (not state or len(set(state)) != len(state)):
-        raise ValueError(f"state must name each kept entry once, got {list(state)}")
+    _check_options(crash_segments, sources, state, workers)
     root = Path(root).absolute()
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
@@ -517,35 +508,111 @@ def convert(
     append = mode == "append" and root.exists()
     start = time.perf_counter()
 
-    fps = shape = None
-    state_subset = state is not None
-    state = tuple(state) if state is not None else None
-    old_rows: list[dict[str, Any]] = []
+    kept = tuple(state) if state is not None else None
     if append:
-        info, encoder, old_rows = _existing(root, vcodec, crf)
-        fps, shape = info["fps"], tuple(info["features"]["observation.images.front"]["shape"])
-        names = tuple(info["features"]["observation.state"]["names"])
-        if state is not None and tuple(state) != names:
-            raise ValueError(f"cannot append state {list(state)} to {root}, whose state is {list(names)}")
-        state = names
+        target = _append_target(root, vcodec, crf, kept)
     else:
-        encoder = encoder_config(vcodec or "h264", crf)
-    seen = {_identity(row) for row in old_rows}
-    scan, fps, shape, state = _scan(
+        target = _Target(encoder_config(vcodec or "h264", crf), state_subset=kept is not None, state=kept)
+    seen = {_identity(row) for row in target.old_rows}
+    scan, target.fps, target.shape, target.state = _scan(
         raw_dirs,
-        fps,
-        shape,
-        state,
-        state_subset,
+        target.fps,
+        target.shape,
+        target.state,
+        target.state_subset,
         only_success,
         crash_segments == "drop",
         sources,
         skip_bad,
         seen,
     )
-    items = scan.items
+    out = _write_dataset(root, repo_id, target, scan.items, workers, append, skip_bad, command, progress)
 
-    features = features_for(shape, state)
+    per_source: dict[str, dict[str, int]] = {}
+    for row in out.rows:
+        counts = per_source.setdefault(row["source"], {"raw_episodes": 0, "episodes": 0, "frames": 0})
+        counts["raw_episodes"] += row["part"][0] == 0
+        counts["episodes"] += 1
+        counts["frames"] += row["raw_frames"][1] - row["raw_frames"][0]
+    seconds = time.perf_counter() - start
+    summary: dict[str, Any] = {
+        "root": str(root),
+        "repo_id": repo_id,
+        "episodes": len(out.rows),
+        "frames": out.frames,
+        "seconds": round(seconds, 3),
+        "frames_per_s": round(out.frames / seconds, 1),
+        "total_episodes": len(target.old_rows) + len(out.rows),
+        "per_source": per_source,
+        "skipped": scan.bad + out.bad,
+        "duplicates": scan.duplicates,
+        "filtered": scan.filtered,
+        "crash_frames_dropped": scan.crash_dropped,
+        "mode": "append" if append else mode,
+        "workers": workers,
+        "vcodec": target.encoder.vcodec,
+        "crf": target.encoder.crf,
+    }
+    if push:
+        from lerobot_rowturn.data.hub import push_dataset
+
+        summary["url"] = push_dataset(root, repo_id, private=private, tags=["rowturn", "agriculture"])
+    return summary
+
+
+def _check_options(
+    crash_segments: str, sources: Sequence[str] | None, state: Sequence[str] | None, workers: int
+) -> None:
+    if crash_segments not in ("keep", "drop"):
+        raise ValueError(f"crash_segments must be 'keep' or 'drop', got {crash_segments!r}")
+    if sources is not None and (unknown := set(sources) - set(SOURCES)):
+        raise ValueError(f"unknown source(s) {sorted(unknown)}; sources are {list(SOURCES)}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if state is not None and (not state or len(set(state)) != len(state)):
+        raise ValueError(f"state must name each kept entry once, got {list(state)}")
+
+
+@dataclass
+class _Target:
+    """What the dataset being written must be: fps, image shape and state names (None: from the first
+    good episode), its video encoder, and the sidecar rows of the episodes it already holds."""
+
+    encoder: Any
+    state_subset: bool = False
+    fps: int | None = None
+    shape: tuple[int, ...] | None = None
+    state: tuple[str, ...] | None = None
+    old_rows: list[dict[str, Any]] = field(default_factory=list)
+
+
+def _append_target(root: Path, vcodec: str | None, crf: int | None, state: tuple[str, ...] | None) -> _Target:
+    """The `_Target` of the dataset at ``root`` to append to; ``state``, if named, must be its state."""
+    info, encoder, old_rows = _existing(root, vcodec, crf)
+    names = tuple(info["features"]["observation.state"]["names"])
+    if state is not None and state != names:
+        raise ValueError(f"cannot append state {list(state)} to {root}, whose state is {list(names)}")
+    shape = tuple(info["features"]["observation.images.front"]["shape"])
+    return _Target(encoder, state is not None, info["fps"], shape, names, old_rows)
+
+
+def _write_dataset(
+    root: Path,
+    repo_id: str,
+    target: _Target,
+    items: list[_Item],
+    workers: int,
+    append: bool,
+    skip_bad: bool,
+    command: str,
+    progress: bool,
+) -> _Written:
+    """Write ``items`` (after the dataset at ``root`` when ``append``) into a hidden sibling, add the
+    sidecar and the card, and only then move it to ``root``."""
+    from tqdm import tqdm
+
+    assert target.fps is not None and target.shape is not None and target.state is not None
+    features = features_for(target.shape, target.state)
     total = sum(b - a for it in items for a, b in it.runs)
     queue = max(b - a for it in items for a, b in it.runs) + 1
     work = _hidden(root, "tmp")
@@ -562,12 +629,12 @@ def convert(
                         repo_id,
                         root=new,
                         video_backend="pyav",
-                        rgb_encoder=encoder,
+                        rgb_encoder=target.encoder,
                         streaming_encoding=True,
                         encoder_queue_maxsize=queue,
                     )
                 else:
-                    ds = create_dataset(new, repo_id, fps, features, encoder, queue)
+                    ds = create_dataset(new, repo_id, target.fps, features, target.encoder, queue)
                 ok = False
                 try:
                     out = _write(ds, items, skip_bad, command, bar)
@@ -575,46 +642,17 @@ def convert(
                 finally:
                     _finish(ds, ok)
             else:
-                args = (repo_id, fps, features, encoder, skip_bad, command)
+                args = (repo_id, target.fps, features, target.encoder, skip_bad, command)
                 existing = root if append else None
-                out = _convert_parallel(work, new, existing, len(old_rows), args, items, workers, bar)
+                out = _convert_parallel(work, new, existing, len(target.old_rows), args, items, workers, bar)
         if not out.rows:
             raise ValueError(f"nothing left to convert: all {len(items)} episodes were bad")
-        (new / SIDECAR).write_text("".join(json.dumps(r) + "\n" for r in old_rows + out.rows))
+        rows = target.old_rows + out.rows
+        (new / SIDECAR).write_text("".join(json.dumps(r) + "\n" for r in rows))
         from lerobot_rowturn.data.cards import write_card
 
         write_card(new, repo_id)
         _swap(new, root)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
-    seconds = time.perf_counter() - start
-    per_source: dict[str, dict[str, int]] = {}
-    for row in out.rows:
-        counts = per_source.setdefault(row["source"], {"raw_episodes": 0, "episodes": 0, "frames": 0})
-        counts["raw_episodes"] += row["part"][0] == 0
-        counts["episodes"] += 1
-        counts["frames"] += row["raw_frames"][1] - row["raw_frames"][0]
-    summary: dict[str, Any] = {
-        "root": str(root),
-        "repo_id": repo_id,
-        "episodes": len(out.rows),
-        "frames": out.frames,
-        "seconds": round(seconds, 3),
-        "frames_per_s": round(out.frames / seconds, 1),
-        "total_episodes": len(old_rows) + len(out.rows),
-        "per_source": per_source,
-        "skipped": scan.bad + out.bad,
-        "duplicates": scan.duplicates,
-        "filtered": scan.filtered,
-        "crash_frames_dropped": scan.crash_dropped,
-        "mode": "append" if append else mode,
-        "workers": workers,
-        "vcodec": encoder.vcodec,
-        "crf": encoder.crf,
-    }
-    if push:
-        from lerobot_rowturn.data.hub import push_dataset
-
-        summary["url"] = push_dataset(root, repo_id, private=private, tags=["rowturn", "agriculture"])
-    return summary
+    return out
