@@ -18,21 +18,23 @@ def _recipe(argv):
 def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     out = tmp_path / "recipe"
     argv = [
-        *("--out", str(out), "--mpc-episodes", "2", "--dart-episodes", "1", "--steps", "2"),
-        *("--save-freq", "1", "--eval-episodes", "1", "--eval-episode-length", "12", "--workers", "1"),
+        *("--out", str(out), "--mpc-episodes", "2", "--dart-episodes", "1", "--steps", "3"),
+        *("--save-freq", "1", "--eval-freq", "2", "--eval-episodes", "1", "--eval-episode-length", "12"),
+        *("--workers", "1"),
     ]
     summary = _recipe(argv)
-    assert summary["steps"] == 2 and summary["episodes"] == 1
+    assert summary["steps"] == 3 and summary["episodes"] == 1
     assert summary["success_by_initial_condition"].keys() <= {"in_row", "row_end"}
     train_config = json.loads(
-        (out / "train/checkpoints/000002/pretrained_model/train_config.json").read_text()
+        (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
     assert train_config["env"]["state_features"] == ["velocity", "heading", "displacement"]
     state = train_config["policy"]["input_features"]["observation.state"]["shape"]
     assert state == [5]
     curve = json.loads((out / "learning_curve.json").read_text())
-    assert [c["step"] for c in curve] == [1, 2]
-    for step in (1, 2):  # each checkpoint ran on the same held-out seed through lerobot-eval
+    assert [c["step"] for c in curve] == [2, 3]  # every second checkpoint, and the last
+    assert not (out / "eval/000001").exists()
+    for step in (2, 3):  # each checkpoint ran on the same held-out seed through lerobot-eval
         records = [json.loads(line) for line in (out / f"eval/{step:06d}/episodes.jsonl").open()]
         assert [r["seed"] for r in records] == [EVAL_SEED]
     report = (out / "REPORT.md").read_text()

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--steps", type=int, help="training steps (default: the cpu-turn config's)")
     parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
+    parser.add_argument(
+        "--eval-freq", type=int, help="evaluate the checkpoints every N steps, and the last (default: all)"
+    )
     parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per checkpoint")
     parser.add_argument(
         "--eval-seed", type=int, default=EVAL_SEED, help="first held-out seed (episode k: seed + k)"
@@ -65,13 +68,19 @@ def _check(args: argparse.Namespace) -> None:
             )
     if args.eval_episodes < 1:
         raise ValueError("--eval-episodes must be >= 1")
-    if (args.steps is not None and args.steps < 1) or (args.save_freq is not None and args.save_freq < 1):
-        raise ValueError("--steps and --save-freq must be >= 1")
+    if any(v is not None and v < 1 for v in (args.steps, args.save_freq, args.eval_freq)):
+        raise ValueError("--steps, --save-freq and --eval-freq must be >= 1")
 
 
-def _checkpoints(run_dir: Path) -> dict[int, Path]:
-    folders = sorted(p for p in (run_dir / "checkpoints").iterdir() if p.name.isdigit())
-    return {int(p.name): p / "pretrained_model" for p in folders}
+def _checkpoints(run_dir: Path, every: int | None) -> dict[int, Path]:
+    """The checkpoints to evaluate: those every ``every`` steps (None: all) and the last one."""
+    folders = sorted((int(p.name), p) for p in (run_dir / "checkpoints").iterdir() if p.name.isdigit())
+    last = folders[-1][0]
+    return {
+        step: p / "pretrained_model"
+        for step, p in folders
+        if every is None or step % every == 0 or step == last
+    }
 
 
 def learning_curve_figure(curve: list[dict[str, Any]], final: dict[str, Any], path: Path) -> Path:
@@ -212,7 +221,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     evaluate += ["--episode-length", str(args.eval_episode_length)]
     evaluate += ["--seed", str(args.eval_seed), "--demos", str(dataset)]
     curve = []
-    for step, checkpoint in _checkpoints(run_dir).items():
+    for step, checkpoint in _checkpoints(run_dir, args.eval_freq).items():
         folder = out / "eval" / f"{step:06d}"
         argv = ["--policy.path", str(checkpoint), "--device", args.device, *evaluate, "--out", str(folder)]
         stages[f"eval_{step:06d}"] = stage(
