@@ -3,6 +3,10 @@
 Add an expert by registering an `Expert` whose ``factory(seed, options) -> Controller`` builds a fresh
 controller for one episode from `ExpertOptions` (or any object with those attributes, such as the
 parsed ``collect`` options).
+
+An expert's name is what a person types (``synthetic-teleop``); its `Expert.source` is what its episodes
+record on disk and in datasets (``teleop_synthetic``, beside a person's ``teleop``), and stays fixed so
+that older episodes keep converting and grouping by source.
 """
 
 from __future__ import annotations
