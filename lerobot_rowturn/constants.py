@@ -6,6 +6,9 @@ VIEW_ORDER = ("left", "front", "right")
 """The cameras side by side as a person looks through them (`env.render`, the teleop window, docs)."""
 IMAGE_SIZE = (96, 128)
 """Default camera image (height, width) in pixels, in the env, the stages and the LeRobot config."""
+DIRECTIONS = ("left", "right")
+INITIAL_CONDITIONS = ("in_row", "row_end")
+"""The paper's two start poses: 3.5-4 m inside the start row, or at its end (`sim.variation`)."""
 MAX_EPISODE_STEPS = 300
 """30 s at 10 Hz: a skip-one turn at 0.5 m/s takes about 20 s."""
 RANDOM = "random"

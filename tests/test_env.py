@@ -6,7 +6,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import lerobot_rowturn
+from lerobot_rowturn.constants import INITIAL_CONDITIONS
 from lerobot_rowturn.sim.env import CornRowTurnEnv
+from lerobot_rowturn.sim.variation import START_POSES
 
 SMALL = {"image_height": 48, "image_width": 64}
 
@@ -77,6 +79,21 @@ def test_same_seed_same_episode():
                         np.testing.assert_array_equal(x[k], y[k])
             else:
                 assert x == y
+
+
+@pytest.mark.parametrize("init", INITIAL_CONDITIONS)
+def test_each_initial_condition_starts_within_its_ranges(init):
+    e = CornRowTurnEnv(initial_condition=init, **SMALL)
+    ranges = START_POSES[init]
+    for seed in range(3):
+        e.reset(seed=seed)
+        x, y, yaw = e.initial_pose
+        lane = e.task.start_lane
+        assert ranges.back_from_row_end[0] <= e.field.lane_end_x(lane) - x <= ranges.back_from_row_end[1]
+        assert abs(y - e.field.lane_y[lane]) <= ranges.lateral_half_width
+        assert abs(np.rad2deg(yaw)) <= ranges.yaw_half_width_deg
+    e.close()
+    assert set(START_POSES) == set(INITIAL_CONDITIONS)
 
 
 def test_different_seeds_different_fields(env):

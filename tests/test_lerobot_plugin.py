@@ -233,9 +233,6 @@ def test_rowturn_eval_policy(checkpoint, tmp_path):
 
 
 def test_rowturn_eval_mpc_expert(tmp_path):
-    pytest.importorskip(
-        "lerobot_rowturn.experts.mpc", reason="the MPC expert (lerobot_rowturn.experts.mpc) is not there yet"
-    )
     summary = _rowturn_eval(
         [
             "--expert=mpc",

@@ -158,13 +158,12 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
 def run_expert(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     """Roll the expert out episode by episode through `EpisodeMetricsLogger`."""
     import gymnasium as gym
-    import numpy as np
 
+    from lerobot_rowturn.data.recording import run_episode
     from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
-
-    expert, expert_options = EXPERTS[args.expert], ExpertOptions()
     from lerobot_rowturn.sim.env import PAPER_STATE
 
+    expert, expert_options = EXPERTS[args.expert], ExpertOptions()
     state = args.state_features or list(PAPER_STATE)
     cfg = _env_config(
         args, args.image_height or IMAGE_SIZE[0], args.image_width or IMAGE_SIZE[1], None, state
@@ -174,21 +173,16 @@ def run_expert(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     env = EpisodeMetricsLogger(env, out / EPISODES_FILE, run_id=uuid.uuid4().hex[:12])
     records = []
     try:
-        for k in range(args.episodes):
-            seed = args.seed + k
-            obs, info = env.reset(seed=seed)
+        for seed in range(args.seed, args.seed + args.episodes):
             controller = expert.factory(seed, expert_options)
-            controller.reset(env.unwrapped)
-            while True:
-                decision = controller.act(obs, info)
-                if decision is None:
-                    stopped = {**info, "termination": controller.stop_reason or "controller_stopped"}
-                    env.finish(stopped)
-                    break
-                command = decision.action if decision.command is None else decision.command
-                obs, _, terminated, truncated, info = env.step(np.asarray(command, np.float32))
-                if terminated or truncated:
-                    break
+            run_episode(
+                env,
+                controller,
+                seed=seed,
+                source=expert.source,
+                max_steps=args.episode_length,
+                on_stop=env.finish,
+            )
             records.append(env.last_record)
     finally:
         env.close()

@@ -5,11 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from lerobot_rowturn.constants import IMAGE_SIZE, RANDOM
+from lerobot_rowturn.constants import DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, RANDOM
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
-
-DIRECTIONS = ("left", "right")
-INITIAL_CONDITIONS = ("in_row", "row_end")
 
 
 def int_choices(text: str) -> tuple[int, ...]:

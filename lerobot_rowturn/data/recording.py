@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from lerobot_rowturn.constants import MAX_EPISODE_STEPS, SEGMENTS
@@ -52,7 +54,7 @@ def outcome_of(info: dict[str, Any], steps: int, reason: str | None) -> dict[str
 
 
 def run_episode(
-    env: CornRowTurnEnv,
+    env: gym.Env,
     controller: Controller,
     *,
     seed: int,
@@ -61,19 +63,23 @@ def run_episode(
     options: dict[str, Any] | None = None,
     max_steps: int = MAX_EPISODE_STEPS,
     extra_meta: dict[str, Any] | None = None,
+    on_stop: Callable[[dict[str, Any]], None] | None = None,
 ) -> tuple[dict[str, Any], Path | None]:
-    """Roll ``controller`` out for one episode; with ``out_dir``, record it (``extra_meta`` joins its
-    metadata). Returns (outcome, path)."""
+    """Roll ``controller`` out for one episode of ``env`` (a `CornRowTurnEnv`, wrapped or not); with
+    ``out_dir``, record it (``extra_meta`` joins its metadata). The episode ends when the env terminates
+    or truncates it, after ``max_steps``, or when the controller stops; then ``on_stop`` gets the last
+    info with the controller's reason as its ``termination``. Returns (outcome, path)."""
+    base: CornRowTurnEnv = env.unwrapped
     obs, info = env.reset(seed=seed, options=options)
-    controller.reset(env)
+    controller.reset(base)
     writer = None
     if out_dir is not None:
         writer = EpisodeWriter(
             Path(out_dir),
             episode_id(source, seed),
-            {**episode_meta(env, source, seed), **(extra_meta or {})},
-            fps=env.metadata["render_fps"],
-            image_shape=env.image_size,
+            {**episode_meta(base, source, seed), **(extra_meta or {})},
+            fps=base.metadata["render_fps"],
+            image_shape=base.image_size,
         )
     steps, reason = 0, None
     try:
@@ -82,13 +88,15 @@ def run_episode(
             if decision is None:
                 reason = controller.stop_reason or "controller_stopped"
                 steps -= 1
+                if on_stop is not None:
+                    on_stop({**info, "termination": reason})
                 break
             action = np.asarray(decision.action, np.float32)
             command = action if decision.command is None else np.asarray(decision.command, np.float32)
             if writer is not None:
                 writer.add(
                     obs["pixels"],
-                    timestamp=env.data.time,
+                    timestamp=base.data.time,
                     action=action,
                     command=command,
                     state=obs["agent_pos"],
@@ -101,8 +109,8 @@ def run_episode(
                     perturbed=decision.command is not None,
                     segment=SEGMENTS[decision.segment],
                 )
-            obs, _, terminated, _, info = env.step(command)
-            if terminated:
+            obs, _, terminated, truncated, info = env.step(command)
+            if terminated or truncated:
                 break
         outcome = outcome_of(info, steps, reason)
         path = None

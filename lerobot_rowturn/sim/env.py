@@ -11,14 +11,14 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, VIEW_ORDER
+from lerobot_rowturn.constants import CAMERAS, DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, VIEW_ORDER
 from lerobot_rowturn.sim.field import Field, generate_field, make_field_config
 from lerobot_rowturn.sim.render import CameraRig
 from lerobot_rowturn.sim.robot import OMEGA_MAX, V_MAX, velocity_indices, wheel_speeds
 from lerobot_rowturn.sim.task import PHASE_NAMES, Phase, RowTurnRules, Task, valid_start_lanes
+from lerobot_rowturn.sim.variation import APPEARANCE, MAX_LATERAL_OFFSET, START_POSES
 from lerobot_rowturn.sim.world import World, build_world
 
-INITIAL_CONDITIONS = ("in_row", "row_end")
 SETTLE_S = 0.2
 CONTACT_GAP_S = 0.5
 """A stalk touched again after this long without contact counts as a new contact."""
@@ -148,7 +148,7 @@ class CornRowTurnEnv(gym.Env):
     ) -> None:
         self.field_config = make_field_config(preset, **field_params)
         self.preset = preset
-        self._directions = _choices("direction", direction, ("left", "right"))
+        self._directions = _choices("direction", direction, DIRECTIONS)
         self._skips = _choices("rows_to_skip", rows_to_skip, (0, 1, 2, 3))
         self._inits = _choices("initial_condition", initial_condition, INITIAL_CONDITIONS)
         self._start_lanes = _start_lanes(start_lane, self.field_config.num_rows - 1)
@@ -202,39 +202,14 @@ class CornRowTurnEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        # LeRobot's rollout passes its own options (``lerobot_new_rollout``); they are not ours.
-        options = {k: v for k, v in (options or {}).items() if not k.startswith("lerobot_")}
-        unknown = set(options) - {"direction", "rows_to_skip", "start_lane", "initial_condition"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
         rng = self.np_random
-        directions = _choices("direction", options.get("direction", self._directions), ("left", "right"))
-        skips = _choices("rows_to_skip", options.get("rows_to_skip", self._skips), (0, 1, 2, 3))
-        inits = _choices(
-            "initial_condition", options.get("initial_condition", self._inits), INITIAL_CONDITIONS
-        )
-        direction = directions[int(rng.integers(len(directions)))]
-        skip = int(skips[int(rng.integers(len(skips)))])
-        init = inits[int(rng.integers(len(inits)))]
-
+        options = self._reset_options(options)
+        direction, skip, init = self._draw_goal(options, rng)
         field = generate_field(self.field_config, rng)
-        lanes: Sequence[int] | None = (
-            _start_lanes(options["start_lane"], field.num_lanes)
-            if "start_lane" in options
-            else self._start_lanes
-        )
-        if lanes is None:
-            lanes = valid_start_lanes(field.num_lanes, direction, skip)
-            if not lanes:
-                raise ValueError(
-                    f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes"
-                )
-        start_lane = lanes[int(rng.integers(len(lanes)))]
-        task = Task(start_lane, direction, skip)
+        task = Task(self._draw_start_lane(options, field, direction, skip, rng), direction, skip)
         self.rules = RowTurnRules(field, task, self.control_dt)  # validates the task against the field
         self.task, self.task_description = task, task.describe()
         self.initial_condition = init
-
         self.world = build_world(
             field,
             rng,
@@ -242,28 +217,17 @@ class CornRowTurnEnv(gym.Env):
             camera_hfov_deg=self.camera_hfov_deg,
             birdseye_size=2 * self.image_size[0],
         )
-        model = self.world.model
-        self.data = mujoco.MjData(model)
-        self._v_index, self._omega_index = velocity_indices(model)
-        self._randomise_appearance(model, rng)
-        x, y, yaw = self._initial_pose(field, task, init, rng)
-        self.data.qpos[:3] = [x, y, 0.01]
-        self.data.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
-        mujoco.mj_forward(model, self.data)
-        mujoco.mj_step(model, self.data, nstep=round(SETTLE_S / model.opt.timestep))
-        self.data.time = 0.0
-        self.initial_pose = np.array([x, y, yaw])
-
-        self._substeps = max(1, round(self.control_dt / model.opt.timestep))
+        self.data = mujoco.MjData(self.world.model)
+        self._v_index, self._omega_index = velocity_indices(self.world.model)
+        self._randomise_appearance(self.world.model, rng)
+        self._place_robot(*self._initial_pose(field, task, init, rng))
+        self._substeps = max(1, round(self.control_dt / self.world.model.opt.timestep))
         self._last_touch = np.full(len(field.plants), -np.inf)
         self._contacts = 0
         self._distance = 0.0
         self._last_xy = self.data.qpos[:2].copy()
         self._trajectory = [self.pose]
-        self._heading = yaw + rng.normal(0.0, HEADING_INIT_NOISE)
-        self._gyro_bias = rng.normal(0.0, GYRO_BIAS)
-        self._odometry_scale = 1.0 + rng.normal(0.0, ODOMETRY_SCALE_ERROR)
-        self._odometry_xy = np.zeros(2)
+        self._reset_proprioception(self.initial_pose[2], rng)
         status = self.rules.reset(*self.pose[:2])
         return self._observation(), self._info(status, in_contact=False)
 
@@ -379,33 +343,88 @@ class CornRowTurnEnv(gym.Env):
             self._rig = CameraRig(CAMERAS, *self.image_size)
         return self._rig
 
+    # -- reset, piece by piece (the draws stay in this order: a seed's episode depends on it) -----------
+
+    @staticmethod
+    def _reset_options(options: dict[str, Any] | None) -> dict[str, Any]:
+        # LeRobot's rollout passes its own options (``lerobot_new_rollout``); they are not ours.
+        options = {k: v for k, v in (options or {}).items() if not k.startswith("lerobot_")}
+        unknown = set(options) - {"direction", "rows_to_skip", "start_lane", "initial_condition"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}")
+        return options
+
+    def _draw_goal(self, options: dict[str, Any], rng: np.random.Generator) -> tuple[str, int, str]:
+        """(direction, rows to skip, initial condition) drawn from the options' or the env's choices."""
+        directions = _choices("direction", options.get("direction", self._directions), DIRECTIONS)
+        skips = _choices("rows_to_skip", options.get("rows_to_skip", self._skips), (0, 1, 2, 3))
+        inits = _choices(
+            "initial_condition", options.get("initial_condition", self._inits), INITIAL_CONDITIONS
+        )
+        direction = directions[int(rng.integers(len(directions)))]
+        skip = int(skips[int(rng.integers(len(skips)))])
+        return direction, skip, inits[int(rng.integers(len(inits)))]
+
+    def _draw_start_lane(
+        self, options: dict[str, Any], field: Field, direction: str, skip: int, rng: np.random.Generator
+    ) -> int:
+        lanes: Sequence[int] | None = (
+            _start_lanes(options["start_lane"], field.num_lanes)
+            if "start_lane" in options
+            else self._start_lanes
+        )
+        if lanes is None:
+            lanes = valid_start_lanes(field.num_lanes, direction, skip)
+            if not lanes:
+                raise ValueError(
+                    f"no start lane allows turn {direction}, skip {skip} in {field.num_lanes} lanes"
+                )
+        return lanes[int(rng.integers(len(lanes)))]
+
+    def _place_robot(self, x: float, y: float, yaw: float) -> None:
+        """Put the robot at (x, y, yaw), let it settle on its wheels and restart the clock."""
+        model = self.world.model
+        self.data.qpos[:3] = [x, y, 0.01]
+        self.data.qpos[3:7] = [np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)]
+        mujoco.mj_forward(model, self.data)
+        mujoco.mj_step(model, self.data, nstep=round(SETTLE_S / model.opt.timestep))
+        self.data.time = 0.0
+        self.initial_pose = np.array([x, y, yaw])
+
+    def _reset_proprioception(self, yaw: float, rng: np.random.Generator) -> None:
+        """This episode's IMU and odometry errors (see `STATE_FEATURES`)."""
+        self._heading = yaw + rng.normal(0.0, HEADING_INIT_NOISE)
+        self._gyro_bias = rng.normal(0.0, GYRO_BIAS)
+        self._odometry_scale = 1.0 + rng.normal(0.0, ODOMETRY_SCALE_ERROR)
+        self._odometry_xy = np.zeros(2)
+
     def _randomise_appearance(self, model: mujoco.MjModel, rng: np.random.Generator) -> None:
+        a = APPEARANCE
         sun = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_LIGHT, "sun")
-        elevation, azimuth = rng.uniform(np.deg2rad(30), np.deg2rad(80)), rng.uniform(0, 2 * np.pi)
+        elevation = rng.uniform(*np.deg2rad(a.sun_elevation_deg))
+        azimuth = rng.uniform(0, 2 * np.pi)
         model.light_dir[sun] = -np.array(
             [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
         )
-        warmth = rng.uniform(-0.05, 0.08)
-        model.light_diffuse[sun] = rng.uniform(0.55, 0.9) * np.array([1.0 + warmth, 1.0, 1.0 - warmth])
-        model.vis.headlight.ambient[:] = rng.uniform(0.25, 0.45)
+        warmth = rng.uniform(*a.sun_warmth)
+        model.light_diffuse[sun] = rng.uniform(*a.sun_intensity) * np.array([1.0 + warmth, 1.0, 1.0 - warmth])
+        model.vis.headlight.ambient[:] = rng.uniform(*a.ambient)
         if self.camera_noise:  # exposure and white balance per episode, sensor noise per frame
-            gain = rng.uniform(0.85, 1.15) * rng.uniform(0.95, 1.05, 3)
+            gain = rng.uniform(*a.exposure_gain) * rng.uniform(*a.white_balance_gain, 3)
             self._lut = np.clip(np.arange(256)[None, :, None] * gain, 0, 255).astype(np.uint8)  # (1, 256, 3)
             shape = (NOISE_BANK, len(CAMERAS), *self.image_size, 3)
-            self._noise = (rng.standard_normal(shape, np.float32) * rng.uniform(1.0, 5.0)).astype(np.int16)
+            noise = rng.standard_normal(shape, np.float32) * rng.uniform(*a.sensor_noise_std)
+            self._noise = noise.astype(np.int16)
 
     def _initial_pose(
         self, field: Field, task: Task, init: str, rng: np.random.Generator
     ) -> tuple[float, ...]:
-        end = field.lane_end_x(task.start_lane)
-        s = self.init_noise_scale
-        if init == "in_row":  # the paper's: 3.5-4 m before the row end, +-0.13 m, +-5 deg
-            back, lateral, yaw = rng.uniform(3.5, 4.0), 0.13 * s, np.deg2rad(5.0) * s
-        else:  # row_end: the robot's front at the end of the row
-            back, lateral, yaw = rng.uniform(0.25, 0.5), 0.08 * s, np.deg2rad(5.0) * s
-        lateral = min(lateral, 0.2)
+        pose, s = START_POSES[init], self.init_noise_scale
+        back = rng.uniform(*pose.back_from_row_end)
+        lateral = min(pose.lateral_half_width * s, MAX_LATERAL_OFFSET)
+        yaw = np.deg2rad(pose.yaw_half_width_deg) * s
         return (
-            float(end - back),
+            float(field.lane_end_x(task.start_lane) - back),
             float(field.lane_y[task.start_lane] + rng.uniform(-lateral, lateral)),
             float(rng.uniform(-yaw, yaw)),
         )
