@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.cli.stages import commands_as_run, last_checkpoint, lerobot_train, run_rowturn, stage
+from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage, write_report
 
 TASK = ["--direction", "left", "--rows-to-skip", "1"]
 
@@ -69,71 +69,18 @@ def _first_video(root: Path) -> Path | None:
 def _report(out: Path, stages: dict[str, dict[str, Any]]) -> Path:
     from lerobot_rowturn.plugin.config import policy_config_path
 
-    policy_md = (out / "eval_policy" / "metrics.md").read_text()
-    mpc_md = (out / "eval_mpc" / "metrics.md").read_text()
     video = _first_video(out / "eval_policy")
     if video is not None:
         shutil.copy(video, out / "rollout.mp4")
-    c_mpc, c_tel, conv = stages["collect_mpc"], stages["collect_teleop"], stages["convert"]
-    lines = [
-        "# lerobot-rowturn quickstart report",
-        "",
-        "Task: turn left, skip 1 row (the paper's), both initial conditions, default field preset.",
-        "",
-        "## Demonstrations",
-        "",
-        "| source | episodes | success rate | mean contacts | episodes/min |",
-        "|---|---|---|---|---|",
-        f"| MPC | {c_mpc['episodes']} | {c_mpc['success_rate']:.0%} | {c_mpc['mean_contacts']} "
-        f"| {c_mpc['episodes_per_min']} |",
-        f"| synthetic teleop | {c_tel['episodes']} | {c_tel['success_rate']:.0%} | {c_tel['mean_contacts']} "
-        f"| {c_tel['episodes_per_min']} |",
-        "",
-        f"Synthetic-teleop crash rate {c_tel.get('crash_rate', 0):.0%}, crash then recovery "
-        f"{c_tel.get('recovery_rate', 0):.0%}. Dataset: {conv['episodes']} episodes, {conv['frames']} frames "
-        f"at `{conv['root']}` (card: `dataset/README.md`).",
-        "",
-        f"## Policy: stock LeRobot diffusion, `cpu-tiny`, {stages['train']['steps']} steps",
-        "",
-        policy_md,
-        "",
-        "## MPC expert (privileged state)",
-        "",
-        mpc_md,
-        "",
-        "## Trajectories",
-        "",
-        "Policy rollouts beside the demonstrations (`eval_policy/birdseye.png`; the MPC's are in "
-        "`eval_mpc/birdseye.png`):",
-        "",
-        "![policy](eval_policy/birdseye.png)",
-        "",
-        f"Rollout video: `{'rollout.mp4' if video else 'none recorded'}`.",
-        "",
-        "## Full scale",
-        "",
-        "```bash",
-        "# the paper's 350 demonstrations: MPC with DART recovery data plus synthetic teleop",
-        "rowturn collect --expert=mpc --episodes=250 --workers=8 --seed=0 --direction=left --rows-to-skip=1 "
-        "--perturb=dart --out=raw/mpc",
-        "rowturn collect --expert=synthetic-teleop --episodes=100 --workers=8 --seed=100000 --direction=left "
-        "--rows-to-skip=1 --out=raw/teleop",
-        "rowturn convert raw/mpc raw/teleop --repo-id=ORG/cornrowturn-350 --root=datasets/cornrowturn-350 "
-        "--push",
-        f"lerobot-train --config_path={policy_config_path('paper')} --dataset.repo_id=ORG/cornrowturn-350 "
-        "--dataset.root=datasets/cornrowturn-350 --output_dir=runs/paper",
-        "rowturn eval --policy.path=runs/paper/checkpoints/last/pretrained_model --episodes=100 "
-        "--device=cuda --demos=datasets/cornrowturn-350 --out=runs/paper/eval",
-        "```",
-        "",
-        "Quickstart commands, as run:",
-        "",
-        *commands_as_run(stages),
-        "",
-    ]
-    report = out / "REPORT.md"
-    report.write_text("\n".join(lines))
-    return report
+    return write_report(
+        out,
+        "quickstart.md",
+        stages,
+        policy_metrics=(out / "eval_policy" / "metrics.md").read_text(),
+        mpc_metrics=(out / "eval_mpc" / "metrics.md").read_text(),
+        video="rollout.mp4" if video else None,
+        paper_config=policy_config_path("paper"),
+    )
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.cli.stages import commands_as_run, last_checkpoint, lerobot_train, run_rowturn, stage
+from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage, write_report
 
 RECIPE = "cpu-turn"
 TASK = ["--direction", "left", "--rows-to-skip", "1"]
@@ -122,47 +122,18 @@ def _report(
     out: Path, stages: dict[str, dict[str, Any]], curve: list[dict[str, Any]], config: dict, eval_seed: int
 ) -> Path:
     final = curve[-1]
-    rows = []
-    for c in curve:
-        o, ci = c["overall"], c["overall"]["success_ci95"]
-        per_init = " | ".join(
-            f"{c['by'][i]['successes']}/{c['by'][i]['episodes']}" if i in c["by"] else "-"
-            for i in ("in_row", "row_end")
-        )
-        rows.append(
-            f"| {c['step']} | {o['successes']}/{o['episodes']} [{ci[0]:.2f}, {ci[1]:.2f}] | {per_init} |"
-        )
-    lines = [
-        "# lerobot-rowturn CPU recipe report",
-        "",
-        f"Policy: stock LeRobot diffusion, `{RECIPE}` config, state `{config['env']['state_features']}`, "
-        f"{final['step']} steps. Held-out seeds from {eval_seed} ({final['episodes']} episodes), "
-        "turn left, skip 1 row, both initial conditions.",
-        "",
-        "![learning curve](learning_curve.png)",
-        "",
-        "| step | success [95% CI] | in_row | row_end |",
-        "|---|---|---|---|",
-        *rows,
-        "",
-        "## Final policy",
-        "",
-        (out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
-        "",
-        f"![rollouts](eval/{final['step']:06d}/birdseye.png)",
-        "",
-        "## MPC expert on the same seeds",
-        "",
-        (out / "eval" / "mpc" / "metrics.md").read_text(),
-        "",
-        "## Commands, as run",
-        "",
-        *commands_as_run(stages),
-        "",
-    ]
-    report = out / "REPORT.md"
-    report.write_text("\n".join(lines))
-    return report
+    return write_report(
+        out,
+        "recipe.md",
+        stages,
+        recipe=RECIPE,
+        state_features=config["env"]["state_features"],
+        eval_seed=eval_seed,
+        curve=curve,
+        final=final,
+        final_metrics=(out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
+        mpc_metrics=(out / "eval" / "mpc" / "metrics.md").read_text(),
+    )
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

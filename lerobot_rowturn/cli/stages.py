@@ -77,6 +77,20 @@ def commands_as_run(stages: dict[str, dict[str, Any]]) -> list[str]:
     return ["```bash", *[s["command"] for s in stages.values() if s.get("command")], "```"]
 
 
+def write_report(out: Path, template: str, stages: dict[str, dict[str, Any]], **context: Any) -> Path:
+    """Render ``report_templates/<template>`` (Jinja2) with ``context``, the stages' summaries by name
+    and their commands (``commands``) into ``out/REPORT.md``."""
+    import jinja2
+
+    text = (Path(__file__).with_name("report_templates") / template).read_text()
+    env = jinja2.Environment(undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
+    report = out / "REPORT.md"
+    report.write_text(
+        env.from_string(text).render(**stages, commands="\n".join(commands_as_run(stages)), **context)
+    )
+    return report
+
+
 def lerobot_train_program() -> str:
     """``lerobot-train`` beside this interpreter (the venv's, even when it is not on PATH)."""
     beside = Path(sys.executable).with_name("lerobot-train")
