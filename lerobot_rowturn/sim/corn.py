@@ -226,40 +226,93 @@ class _Builder:
         return mesh, pid
 
 
+@dataclass(frozen=True)
+class _PlantArrays:
+    """`PlantTraits` of many plants as arrays, and where each plant's stalk ends."""
+
+    h: np.ndarray
+    r0: np.ndarray
+    leaf_length: np.ndarray
+    leaf_width: np.ndarray
+    droop: np.ndarray
+    angle: np.ndarray
+    tint: np.ndarray
+    leaf_count: np.ndarray
+    tassel: np.ndarray
+    z_top: np.ndarray
+
+    @classmethod
+    def of(cls, traits: Sequence[PlantTraits]) -> "_PlantArrays":
+        h, r0, ll, wid, droop, angle, tint = (
+            np.array([getattr(t, k) for t in traits], np.float64)
+            for k in (
+                "height",
+                "stalk_radius",
+                "leaf_length",
+                "leaf_width",
+                "leaf_droop",
+                "leaf_angle",
+                "tint",
+            )
+        )
+        tas = np.array([t.tassel for t in traits], bool)
+        z_top = np.where(tas, 0.84 * h, h * (0.35 + 0.35 * np.clip((h - _V6_HEIGHT) / 1.1, 0, 1)))
+        cnt = np.array([t.leaf_count for t in traits], np.int64)
+        return cls(h, r0, ll, wid, droop, angle, tint, cnt, tas, z_top)
+
+
 def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> tuple[MeshData, np.ndarray]:
     """All plants at the origin as one mesh (vectorised over plants), and each vertex's plant index."""
-    n_p = len(traits)
-    h, r0, ll, wid, droop, angle, tint = (
-        np.array([getattr(t, k) for t in traits], np.float64)
-        for k in ("height", "stalk_radius", "leaf_length", "leaf_width", "leaf_droop", "leaf_angle", "tint")
-    )
-    cnt = np.array([t.leaf_count for t in traits], np.int64)
-    tas = np.array([t.tassel for t in traits], bool)
-    z_top = np.where(tas, 0.84 * h, h * (0.35 + 0.35 * np.clip((h - _V6_HEIGHT) / 1.1, 0, 1)))
-    up = np.array([0.0, 0.0, 1.0])
-    out = _Builder(n_p)
-    plants = np.arange(n_p)
+    p = _PlantArrays.of(traits)
+    out = _Builder(len(traits))
+    _add_stalks(out, p, rng)
+    phi, z0, first = _add_leaves(out, p, rng)
+    tp = np.flatnonzero(p.tassel)
+    if len(tp):
+        _tassels_and_ears(
+            out,
+            rng,
+            tp,
+            p.h[tp],
+            p.z_top[tp],
+            p.r0[tp],
+            p.tint[tp],
+            phi,
+            z0,
+            first[tp] + np.round(0.45 * (p.leaf_count[tp] - 1)).astype(np.int64),
+        )
+    return out.mesh(p.h)
 
-    # Stalk: a tapered square tube (smooth normals make it look round).
+
+def _add_stalks(out: _Builder, p: _PlantArrays, rng: np.random.Generator) -> None:
+    """Each stalk a tapered square tube (smooth normals make it look round)."""
+    n_p = len(p.h)
     ang = np.arange(_STALK_SIDES) * 2 * np.pi / _STALK_SIDES + rng.uniform(0, np.pi, (n_p, 1, 1))
-    rad = r0[:, None, None] * np.array([1.0, 0.8, 0.5])[:, None]
-    zr = z_top[:, None, None] * np.array([0.0, 0.5, 1.0])[:, None]
+    rad = p.r0[:, None, None] * np.array([1.0, 0.8, 0.5])[:, None]
+    zr = p.z_top[:, None, None] * np.array([0.0, 0.5, 1.0])[:, None]
     stalk = _xyz(rad * np.cos(ang), rad * np.sin(ang), zr).reshape(n_p, -1, 3)
-    out.add(stalk, _uv(tint, _STALK)[:, None], plants, _STALK_FACES, both=False)
+    out.add(stalk, _uv(p.tint, _STALK)[:, None], np.arange(n_p), _STALK_FACES, both=False)
 
-    # Leaves, vectorised over all leaves of all plants; alternate ~180 deg with jitter.
+
+def _add_leaves(
+    out: _Builder, p: _PlantArrays, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every leaf of every plant (vectorised over all leaves), alternating ~180 deg with jitter; returns
+    each leaf's azimuth and node height and each plant's first leaf, where the ears go."""
+    cnt, tas, z_top, r0 = p.leaf_count, p.tassel, p.z_top, p.r0
+    up = np.array([0.0, 0.0, 1.0])
     n = int(cnt.sum())
-    pl = np.repeat(plants, cnt)
+    pl = np.repeat(np.arange(len(p.h)), cnt)
     first = np.cumsum(cnt) - cnt
     i = np.arange(n) - first[pl]
     q = i / np.maximum(cnt[pl] - 1, 1)  # node position, 0 = lowest leaf
     z0 = z_top[pl] * (0.03 + 0.9 * q**1.25)
-    phi = rng.uniform(0, 2 * np.pi, n_p)[pl] + np.pi * i + rng.normal(0, 0.25, n)
+    phi = rng.uniform(0, 2 * np.pi, len(p.h))[pl] + np.pi * i + rng.normal(0, 0.25, n)
     rel = (0.6 + 0.4 * np.exp(-(((q - 0.5) / 0.35) ** 2))) * (1 + 0.06 * rng.normal(size=n))
-    length = ll[pl] * rel
-    width = wid[pl] * (0.75 + 0.25 * rel) * (1 + 0.06 * rng.normal(size=n))
-    th0 = angle[pl] * (1.3 - 0.5 * q) + rng.normal(0, 0.08, n)
-    dr = np.clip(droop[pl] * (0.7 + 0.6 * rel) + rng.normal(0, 0.06, n), 0, 1)
+    length = p.leaf_length[pl] * rel
+    width = p.leaf_width[pl] * (0.75 + 0.25 * rel) * (1 + 0.06 * rng.normal(size=n))
+    th0 = p.angle[pl] * (1.3 - 0.5 * q) + rng.normal(0, 0.08, n)
+    dr = np.clip(p.droop[pl] * (0.7 + 0.6 * rel) + rng.normal(0, 0.06, n), 0, 1)
     dth = np.clip(dr * (3.0 - th0), 0, 2.7 - th0)
     bend = rng.normal(0, 0.08, n)
     roll = (rng.normal(0, 0.5, n)[:, None] * _LEAF_S)[..., None]  # the blade twists towards its tip
@@ -295,24 +348,9 @@ def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> tuple[Me
     # Lowest leaves of mature plants are yellower; the palette ramps from leaf base to tip along each leaf.
     senesce = np.where(tas[pl], 0.35 * np.clip(1 - i / 3, 0, 1), 0.0)
     row = _LEAF_BASE + (_LEAF_TIP - _LEAF_BASE) * _LEAF_S
-    uv = _uv((tint[pl] + senesce + rng.normal(0, 0.04, n))[:, None], row[_LEAF_STATION])
+    uv = _uv((p.tint[pl] + senesce + rng.normal(0, 0.04, n))[:, None], row[_LEAF_STATION])
     out.add(leaves, uv, pl, _LEAF_FACES, both=True)
-
-    tp = np.flatnonzero(tas)
-    if len(tp):
-        _tassels_and_ears(
-            out,
-            rng,
-            tp,
-            h[tp],
-            z_top[tp],
-            r0[tp],
-            tint[tp],
-            phi,
-            z0,
-            first[tp] + np.round(0.45 * (cnt[tp] - 1)).astype(np.int64),
-        )
-    return out.mesh(h)
+    return phi, z0, first
 
 
 def _tassels_and_ears(

@@ -73,6 +73,26 @@ def build_world(
 ) -> World:
     """Compile the scene for ``field``; ``image_size`` is the cameras' (height, width)."""
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+    _set_cameras(spec, image_size, camera_hfov_deg, birdseye_size)
+    soil_rgb = _add_ground(spec, field, rng)
+    _add_corn(spec, field, rng)
+    _add_stalk_colliders(spec, field)
+    model = spec.compile()
+    # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
+    mujoco.mj_clearCache(mujoco.mj_getCache())
+    tex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "soil")
+    adr = model.tex_adr[tex]
+    model.tex_data[adr : adr + soil_rgb.size] = soil_rgb.ravel()
+    plant_geom0 = (
+        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "stalk0") if len(field.plants) else model.ngeom
+    )
+    return World(model=model, field=field, plant_geom0=plant_geom0)
+
+
+def _set_cameras(
+    spec: mujoco.MjSpec, image_size: tuple[int, int], camera_hfov_deg: float, birdseye_size: int
+) -> None:
+    """The cameras' vertical field of view for ``camera_hfov_deg`` and an offscreen buffer for them all."""
     height, width = image_size
     spec.visual.global_.offwidth = max(3 * width + birdseye_size, 640)
     spec.visual.global_.offheight = max(height, birdseye_size, 480)
@@ -80,12 +100,16 @@ def build_world(
     for name in CAMERAS:
         spec.camera(name).fovy = float(fovy)
 
+
+def _add_ground(spec: mujoco.MjSpec, field: Field, rng: np.random.Generator) -> np.ndarray:
+    """A bumpy heightfield that collides and a textured plane that is drawn; returns the soil texture's
+    pixels, written into the compiled model (faster than through the spec)."""
     cfg = field.config
     x0, x1 = -GROUND_MARGIN, field.far_x + 3 * cfg.row_spacing + GROUND_MARGIN
     y0, y1 = field.row_y[0] - GROUND_MARGIN, field.row_y[-1] + GROUND_MARGIN
     ncol, nrow = int((x1 - x0) / 0.1) + 1, int((y1 - y0) / 0.1) + 1
     bumps = _ground_heights(rng, nrow, ncol)
-    soil_rgb = _soil_texture(rng)  # written into the compiled model below, faster than through the spec
+    soil_rgb = _soil_texture(rng)
     spec.add_texture(
         name="soil",
         type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -126,7 +150,11 @@ def build_world(
         conaffinity=0,
         group=2,
     )
+    return soil_rgb
 
+
+def _add_corn(spec: mujoco.MjSpec, field: Field, rng: np.random.Generator) -> None:
+    """One visual mesh per row of plants, each plant with its own drawn traits."""
     plants = field.plants
     variety = next(v for v in corn.VARIETIES if v.name == field.variety)
     material = corn.add_corn_assets(spec)
@@ -138,7 +166,10 @@ def build_world(
         mesh = corn.row_mesh(traits, plants.xy[idx], plants.yaw[idx], rng)
         corn.add_mesh_geom(spec, f"corn_row{r}", mesh, material)
 
-    for i, ((x, y), h) in enumerate(zip(plants.xy, plants.height, strict=True)):
+
+def _add_stalk_colliders(spec: mujoco.MjSpec, field: Field) -> None:
+    """An invisible compliant capsule per stalk (``stalk{i}``, in plant order): shorter plants bend more."""
+    for i, ((x, y), h) in enumerate(zip(field.plants.xy, field.plants.height, strict=True)):
         top = min(STALK_COLLIDER_HEIGHT, 0.8 * float(h))
         timeconst = STALK_TIMECONST / max(min(float(h) / MATURE_HEIGHT, 1.0), 0.3)
         spec.worldbody.add_geom(
@@ -154,11 +185,3 @@ def build_world(
             solimp=STALK_SOLIMP,
             rgba=[0.3, 0.5, 0.2, 1],
         )
-    model = spec.compile()
-    # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
-    mujoco.mj_clearCache(mujoco.mj_getCache())
-    tex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "soil")
-    adr = model.tex_adr[tex]
-    model.tex_data[adr : adr + soil_rgb.size] = soil_rgb.ravel()
-    plant_geom0 = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "stalk0") if len(plants) else model.ngeom
-    return World(model=model, field=field, plant_geom0=plant_geom0)
