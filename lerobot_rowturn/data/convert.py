@@ -497,15 +497,7 @@ def convert(
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
     )
-    if root.parent.is_dir():
-        _remove_stale(root)
-    if root.exists() and mode == "create":
-        raise FileExistsError(
-            f"{root} already exists; pass --overwrite to replace it or --append to extend it"
-        )
-    if root.exists():
-        _check_replaceable(root, raw_dirs, "overwrite" if mode == "overwrite" else "append to")
-    append = mode == "append" and root.exists()
+    append = _prepare_root(root, raw_dirs, mode)
     start = time.perf_counter()
 
     kept = tuple(state) if state is not None else None
@@ -528,12 +520,6 @@ def convert(
     )
     out = _write_dataset(root, repo_id, target, scan.items, workers, append, skip_bad, command, progress)
 
-    per_source: dict[str, dict[str, int]] = {}
-    for row in out.rows:
-        counts = per_source.setdefault(row["source"], {"raw_episodes": 0, "episodes": 0, "frames": 0})
-        counts["raw_episodes"] += row["part"][0] == 0
-        counts["episodes"] += 1
-        counts["frames"] += row["raw_frames"][1] - row["raw_frames"][0]
     seconds = time.perf_counter() - start
     summary: dict[str, Any] = {
         "root": str(root),
@@ -543,7 +529,7 @@ def convert(
         "seconds": round(seconds, 3),
         "frames_per_s": round(out.frames / seconds, 1),
         "total_episodes": len(target.old_rows) + len(out.rows),
-        "per_source": per_source,
+        "per_source": _per_source(out.rows),
         "skipped": scan.bad + out.bad,
         "duplicates": scan.duplicates,
         "filtered": scan.filtered,
@@ -558,6 +544,32 @@ def convert(
 
         summary["url"] = push_dataset(root, repo_id, private=private, tags=["rowturn", "agriculture"])
     return summary
+
+
+def _prepare_root(root: Path, raw_dirs: Sequence[Path | str], mode: str) -> bool:
+    """Clear what an interrupted run left beside ``root`` and check that ``mode`` may use an existing
+    ``root``; True when the episodes are to be appended to it."""
+    if root.parent.is_dir():
+        _remove_stale(root)
+    if root.exists() and mode == "create":
+        raise FileExistsError(
+            f"{root} already exists; pass --overwrite to replace it or --append to extend it"
+        )
+    if root.exists():
+        _check_replaceable(root, raw_dirs, "overwrite" if mode == "overwrite" else "append to")
+    return mode == "append" and root.exists()
+
+
+def _per_source(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
+    """Raw episodes, dataset episodes (a raw episode split at dropped crashes makes several) and frames
+    written, per source."""
+    per_source: dict[str, dict[str, int]] = {}
+    for row in rows:
+        counts = per_source.setdefault(row["source"], {"raw_episodes": 0, "episodes": 0, "frames": 0})
+        counts["raw_episodes"] += row["part"][0] == 0
+        counts["episodes"] += 1
+        counts["frames"] += row["raw_frames"][1] - row["raw_frames"][0]
+    return per_source
 
 
 def _check_options(
