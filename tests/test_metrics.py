@@ -7,6 +7,7 @@ import pytest
 
 from lerobot_rowturn.evaluation.metrics import (
     aggregate,
+    difference_interval,
     episode_metrics,
     field_from_record,
     markdown_table,
@@ -99,6 +100,16 @@ def test_right_turn_rows_skipped_sign():
     m = metrics(mirror, Task(start_lane=2, direction="right", rows_to_skip=1), info(True, "success"))
     assert (m["end_lane"], m["rows_skipped"], m["turn_time_s"]) == (0, 1, 3.9)
     assert m["start_row_heading_err_mean_deg"] == 0.0 and m["target_row_heading_err_mean_deg"] == 0.0
+
+
+def test_difference_interval_matches_newcombe():
+    # Newcombe (1998), Stat. Med. 17: 873-890, table II, example (a), method 10: 56/70 - 48/80.
+    assert difference_interval(48, 80, 56, 70) == (0.0524, 0.3339)
+    assert difference_interval(0, 20, 0, 20) == (-0.1611, 0.1611)
+    lo, hi = difference_interval(20, 20, 0, 20)
+    assert lo == -1.0 and hi < -0.7
+    with pytest.raises(ValueError, match="at least one trial"):
+        difference_interval(0, 0, 1, 2)
 
 
 def test_wilson_interval():

@@ -28,6 +28,7 @@ STAGES = {
     "convert": "lerobot_rowturn.cli.convert",
     "push": "lerobot_rowturn.cli.push",
     "eval": "lerobot_rowturn.cli.evaluate",
+    "compare": "lerobot_rowturn.cli.compare",
     "quickstart": "lerobot_rowturn.cli.quickstart",
     "recipe": "lerobot_rowturn.cli.recipe",
 }

@@ -152,6 +152,18 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return (round(max(0.0, centre - half), 4), round(min(1.0, centre + half), 4))
 
 
+def difference_interval(k1: int, n1: int, k2: int, n2: int, z: float = Z95) -> tuple[float, float]:
+    """Interval (95% by default) for the difference of two independent proportions ``k2/n2 - k1/n1``:
+    Newcombe's hybrid score interval, built from the two Wilson intervals (Newcombe 1998, method 10)."""
+    if n1 == 0 or n2 == 0:
+        raise ValueError("both proportions need at least one trial")
+    (l1, u1), (l2, u2) = wilson_interval(k1, n1, z), wilson_interval(k2, n2, z)  # type: ignore[misc]
+    p1, p2 = k1 / n1, k2 / n2
+    lower = p2 - p1 - math.sqrt((p2 - l2) ** 2 + (u1 - p1) ** 2)
+    upper = p2 - p1 + math.sqrt((u2 - p2) ** 2 + (p1 - l1) ** 2)
+    return (round(max(-1.0, lower), 4), round(min(1.0, upper), 4))
+
+
 def _mean(values: Iterable[float | None]) -> float | None:
     v = [x for x in values if x is not None]
     return round(float(np.mean(v)), 4) if v else None
