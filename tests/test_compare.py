@@ -30,6 +30,7 @@ def test_compare_counts_per_initial_condition_and_differences(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["episodes"] == 4 and summary["seeds"] == [100, 103]
     assert summary["arms"]["mpc"]["successes"] == 1 and summary["arms"]["mpc+dart"]["successes"] == 3
+    assert summary["arms"]["mpc"]["difference_ci95"] is None  # the reference
     low, high = summary["arms"]["mpc+dart"]["difference_ci95"]
     assert low < 0.5 < high
     lines = table.read_text().splitlines()

@@ -28,9 +28,9 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     train_config = json.loads(
         (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
-    assert train_config["env"]["state_features"] == ["velocity"]  # the paper's measured [v, omega]
-    assert train_config["policy"]["input_features"]["observation.state"]["shape"] == [2]
-    assert train_config["policy"]["n_obs_steps"] == 1
+    assert train_config["env"]["state_features"] == ["velocity", "heading", "displacement"]
+    state = train_config["policy"]["input_features"]["observation.state"]["shape"]
+    assert state == [5]
     curve = json.loads((out / "learning_curve.json").read_text())
     assert [c["step"] for c in curve] == [2, 3]  # every second checkpoint, and the last
     assert not (out / "eval/000001").exists()

@@ -75,7 +75,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         diff = difference_interval(k0, n0, k, n)
         delta = "" if name == ref else f"{k / n - k0 / n0:+.2f} [{diff[0]:+.2f}, {diff[1]:+.2f}]"
         lines.append(f"| {name} | {_cell(k, n)} | {' | '.join(per_init)} | {delta} |")
-        summary["arms"][name] = {"successes": k, "success_rate": round(k / n, 4), "difference_ci95": diff}
+        summary["arms"][name] = {
+            "successes": k,
+            "success_rate": round(k / n, 4),
+            "difference_ci95": None if name == ref else diff,
+        }
     table = "\n".join(lines) + "\n"
     print(table)
     if args.out is not None:

@@ -47,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--eval-episode-length", type=int, default=300, help="evaluation steps before the time limit"
     )
-    parser.add_argument("--workers", type=int, default=2, help="collection and conversion worker processes")
+    parser.add_argument("--workers", type=int, default=2, help="collection worker processes")
     parser.add_argument("--device", default="cpu", help="training and policy-evaluation device")
 
 
@@ -166,7 +166,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raw_dirs.append(str(raw))
     dataset = out / "dataset"
     convert_argv = [*raw_dirs, "--repo-id", REPO_ID, "--root", str(dataset), "--crash-segments", "drop"]
-    convert_argv += ["--workers", str(args.workers)]
     stages["convert"] = stage(
         out, "convert", lambda: run_rowturn("convert", [*convert_argv, "--overwrite", "--no-progress"])
     )
