@@ -5,18 +5,32 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import main
+from lerobot_rowturn.evaluation.metrics import aggregate
 
 
 def _eval_dir(path, outcomes, first_seed=100):
-    """A ``rowturn eval --out`` folder holding ``outcomes``: (initial condition, success) per seed."""
+    """A ``rowturn eval --out`` folder holding ``outcomes``: (initial condition, success) per seed, with
+    its metrics aggregated as ``rowturn eval`` does."""
     path.mkdir()
     records = [
-        {"seed": first_seed + i, "initial_condition": init, "success": ok, "run_id": "r"}
+        {
+            "seed": first_seed + i,
+            "initial_condition": init,
+            "direction": "left",
+            "rows_to_skip": 1,
+            "success": ok,
+            "rows_skipped": 1 if ok else None,
+            "termination": "success" if ok else "stuck",
+            "wrong_lane": False,
+            "stuck": not ok,
+            "out_of_field": False,
+            "time_limit": False,
+            "run_id": "r",
+        }
         for i, (init, ok) in enumerate(outcomes)
     ]
     path.joinpath("episodes.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
-    metrics = {"seed": first_seed, "overall": {"episodes": len(outcomes)}}
-    path.joinpath("metrics.json").write_text(json.dumps(metrics))
+    path.joinpath("metrics.json").write_text(json.dumps({"seed": first_seed, **aggregate(records)}))
     return path
 
 

@@ -29,7 +29,8 @@ def _arm(text: str) -> tuple[str, Path]:
     return name, Path(folder)
 
 
-def _episodes(folder: Path) -> list[dict[str, Any]]:
+def _evaluation(folder: Path) -> tuple[dict[str, Any], list[int]]:
+    """The metrics ``rowturn eval`` wrote in ``folder`` and the seeds of its episodes."""
     from lerobot_rowturn.cli.evaluate import EPISODES_FILE
     from lerobot_rowturn.evaluation.metrics import read_jsonl
 
@@ -38,14 +39,13 @@ def _episodes(folder: Path) -> list[dict[str, Any]]:
         raise FileNotFoundError(f"{folder} is not a rowturn eval output (no metrics.json or {EPISODES_FILE})")
     metrics = json.loads(metrics_file.read_text())
     n = metrics["overall"]["episodes"]
-    return read_jsonl(folder / EPISODES_FILE, start_seed=metrics["seed"], n_episodes=n)
+    episodes = read_jsonl(folder / EPISODES_FILE, start_seed=metrics["seed"], n_episodes=n)
+    return metrics, sorted(e["seed"] for e in episodes)
 
 
-def _cell(k: int, n: int) -> str:
-    from lerobot_rowturn.evaluation.metrics import wilson_interval
-
-    lo, hi = wilson_interval(k, n) or (0.0, 0.0)
-    return f"{k}/{n} [{lo:.2f}, {hi:.2f}]"
+def _cell(summary: dict[str, Any]) -> str:
+    lo, hi = summary["success_ci95"]
+    return f"{summary['successes']}/{summary['episodes']} [{lo:.2f}, {hi:.2f}]"
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -54,31 +54,27 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     arms = [_arm(a) for a in args.arms]
     if len(arms) < 2 or len({name for name, _ in arms}) < len(arms):
         raise ValueError("give two or more arms with distinct names")
-    episodes = {name: _episodes(folder) for name, folder in arms}
-    seeds = {name: sorted(e["seed"] for e in eps) for name, eps in episodes.items()}
-    (ref, ref_seeds), *others = seeds.items()
-    for name, s in others:
-        if s != ref_seeds:
+    evaluations = {name: _evaluation(folder) for name, folder in arms}
+    (ref, (ref_metrics, ref_seeds)), *others = evaluations.items()
+    for name, (_, seeds) in others:
+        if seeds != ref_seeds:
             raise ValueError(f"arm {name!r} evaluated other seeds than {ref!r}: compare on the same seeds")
-
-    def counts(eps: list[dict[str, Any]], init: str | None = None) -> tuple[int, int]:
-        chosen = [e for e in eps if init is None or e["initial_condition"] == init]
-        return sum(bool(e["success"]) for e in chosen), len(chosen)
 
     header = ["arm", "success [95% CI]", *INITIAL_CONDITIONS, f"difference from {ref} [95% CI]"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     summary: dict[str, Any] = {"seeds": [ref_seeds[0], ref_seeds[-1]], "episodes": len(ref_seeds), "arms": {}}
-    k0, n0 = counts(episodes[ref])
-    for name, eps in episodes.items():
-        k, n = counts(eps)
-        per_init = [_cell(*counts(eps, init)) if counts(eps, init)[1] else "-" for init in INITIAL_CONDITIONS]
-        diff = difference_interval(k0, n0, k, n)
-        delta = "" if name == ref else f"{k / n - k0 / n0:+.2f} [{diff[0]:+.2f}, {diff[1]:+.2f}]"
-        lines.append(f"| {name} | {_cell(k, n)} | {' | '.join(per_init)} | {delta} |")
+    k0, n0 = ref_metrics["overall"]["successes"], ref_metrics["overall"]["episodes"]
+    for name, (metrics, _) in evaluations.items():
+        overall, by_init = metrics["overall"], metrics["by"]["initial_condition"]
+        k, n = overall["successes"], overall["episodes"]
+        per_init = [_cell(by_init[init]) if init in by_init else "-" for init in INITIAL_CONDITIONS]
+        diff = None if name == ref else difference_interval(k0, n0, k, n)
+        delta = "" if diff is None else f"{k / n - k0 / n0:+.2f} [{diff[0]:+.2f}, {diff[1]:+.2f}]"
+        lines.append(f"| {name} | {_cell(overall)} | {' | '.join(per_init)} | {delta} |")
         summary["arms"][name] = {
             "successes": k,
-            "success_rate": round(k / n, 4),
-            "difference_ci95": None if name == ref else diff,
+            "success_rate": overall["success_rate"],
+            "difference_ci95": diff,
         }
     table = "\n".join(lines) + "\n"
     print(table)

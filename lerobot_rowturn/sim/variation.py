@@ -1,6 +1,7 @@
 """What changes from episode to episode besides the field: light, camera exposure and the start pose.
 
-`FieldConfig` names the field's ranges; these name the rest, each a ``(low, high)`` drawn uniformly.
+`FieldConfig` names the field's ranges; these name the rest: ``(low, high)`` pairs and ``+-`` half-widths,
+each drawn uniformly.
 """
 
 from __future__ import annotations
