@@ -12,6 +12,7 @@ BENCHMARKS: dict[str, list[str] | None] = {  # module -> its argv (None: a main(
     "bench_env": None,
     "bench_mpc": ["--episodes", "4", "--collect", "10"],
     "bench_convert": [],
+    "bench_import": [],
     "bench_eval": [],
     "bench_train": [],
 }

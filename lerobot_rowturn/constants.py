@@ -9,10 +9,22 @@ IMAGE_SIZE = (96, 128)
 DIRECTIONS = ("left", "right")
 INITIAL_CONDITIONS = ("in_row", "row_end")
 """The paper's two start poses: 3.5-4 m inside the start row, or at its end (`sim.variation`)."""
+CONTROL_HZ = 10
+"""Default control rate (Hz): the env's steps, the raw episodes' and the datasets' frames."""
 MAX_EPISODE_STEPS = 300
 """30 s at 10 Hz: a skip-one turn at 0.5 m/s takes about 20 s."""
 RANDOM = "random"
 """The value of a direction or initial condition that draws one per episode (``both``: an older alias)."""
 RANDOM_ALIASES = (RANDOM, "both")
+STATE_FEATURES: dict[str, tuple[str, ...]] = {
+    "velocity": ("v", "omega"),
+    "heading": ("heading",),
+    "displacement": ("dx", "dy"),
+    "goal": ("turn_sign", "rows_to_skip"),
+}
+"""What a robot's state (the env's ``agent_pos``, a dataset's ``observation.state``) can hold, in this
+order, and the names of its entries: measured ``[v, omega]``, IMU heading relative to the start row,
+odometry displacement in the start row's frame, the task (`sim.env.PAPER_STATE` says how the env measures
+them, `data.bags` how a real robot's logs give them)."""
 SEGMENTS = {"normal": 0, "perturbation": 1, "crash": 2, "recovery": 3}
 """Per-step label of what a controller was doing (a `Decision`'s ``segment``), stored as its code."""

@@ -56,8 +56,9 @@ class Cruise:
 def raw(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """mpc: 3 episodes of 20 frames (seed 1 has crash frames 5-7); teleop: 2 of 16; small: 1 at 40x56;
     full: 1 of 8 with every state feature."""
+    from lerobot_rowturn.constants import STATE_FEATURES
     from lerobot_rowturn.data.recording import run_episode
-    from lerobot_rowturn.sim.env import STATE_FEATURES, CornRowTurnEnv
+    from lerobot_rowturn.sim.env import CornRowTurnEnv
 
     base = tmp_path_factory.mktemp("raw")
     env = CornRowTurnEnv(image_height=H, image_width=W)
@@ -500,9 +501,10 @@ def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: 
     import mujoco
     from lerobot_rowturn.envs import ROBOT_XML
 
+    from lerobot_rowturn.constants import STATE_FEATURES
     from lerobot_rowturn.data import cards
     from lerobot_rowturn.experts.mpc import MU, NU
-    from lerobot_rowturn.sim.env import GYRO_BIAS, ODOMETRY_SCALE_ERROR, STATE_FEATURES, CornRowTurnEnv
+    from lerobot_rowturn.sim.env import GYRO_BIAS, ODOMETRY_SCALE_ERROR, CornRowTurnEnv
 
     root = tmp_path / "ds"
     convert([raw["full"]], "local/x", root, progress=False)

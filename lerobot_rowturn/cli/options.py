@@ -76,7 +76,7 @@ def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
         type=names,
         default=("velocity",),
         help="what the observation's state holds, comma-separated from velocity,heading,displacement,goal "
-        "(velocity alone is the paper's [v, omega]; see CornRowTurnEnv.STATE_FEATURES)",
+        "(velocity alone is the paper's [v, omega]; see constants.STATE_FEATURES)",
     )
 
 

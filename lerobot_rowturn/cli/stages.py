@@ -25,6 +25,7 @@ from typing import Any
 STAGES = {
     "collect": "lerobot_rowturn.cli.collect",
     "teleop": "lerobot_rowturn.cli.teleop",
+    "import-bag": "lerobot_rowturn.cli.import_bag",
     "convert": "lerobot_rowturn.cli.convert",
     "push": "lerobot_rowturn.cli.push",
     "eval": "lerobot_rowturn.cli.evaluate",

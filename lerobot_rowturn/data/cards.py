@@ -20,6 +20,7 @@ from typing import Any
 
 import jinja2
 
+from lerobot_rowturn.data.episodes import UNKNOWN_INT
 from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR
 from lerobot_rowturn.datasets_cards import CARDS_DIR
 from lerobot_rowturn.envs import ROBOT_XML
@@ -55,7 +56,7 @@ def source_values(module: str, cls: str | None = None) -> dict[str, Any]:
 
 
 def state_docs() -> dict[str, tuple[str, str]]:
-    """Unit and meaning of every ``observation.state`` entry the env can record (`env.STATE_FEATURES`)."""
+    """Unit and meaning of every ``observation.state`` entry (`constants.STATE_FEATURES`) the env records."""
     env = source_values("lerobot_rowturn.sim.env")
     v_std, omega_std = source_values("lerobot_rowturn.sim.env", "CornRowTurnEnv")["odometry_noise"]
     return {
@@ -141,12 +142,13 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
                 "raw": len(mine_raw),
                 "episodes": len(mine),
                 "frames": sum(r["raw_frames"][1] - r["raw_frames"][0] for r in mine),
-                "success": sum(r["outcome"]["success"] for r in mine_raw) / len(mine_raw),
+                "success": _success_rate(mine_raw),
                 "seeds": _ranges([r["seed"] for r in mine_raw if r["seed"] is not None]),
             }
         )
+    real = [r for r in raw if r.get("unknown")]
     presets = []
-    for name, n in Counter(r["field_preset"] for r in raw).most_common():
+    for name, n in Counter(r["field_preset"] for r in raw if r["field_preset"] is not None).most_common():
         params = next(r["field_params"] for r in raw if r["field_preset"] == name) or {}
         presets.append({"name": name, "episodes": n, "params": [(k, _param(v)) for k, v in params.items()]})
     features = []
@@ -170,7 +172,7 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
         "raw_total": len(raw),
         "tasks": Counter(r["task_string"] for r in rows).most_common(),
         "sources": sources,
-        "initial_conditions": sorted(Counter(r["initial_condition"] for r in raw).items()),
+        "initial_conditions": sorted(Counter(r["initial_condition"] or "unknown" for r in raw).items()),
         "terminations": sorted(Counter(r["outcome"]["termination"] for r in raw).items()),
         "split_episodes": sum(1 for r in raw if r["part"][1] > 1),
         "presets": presets,
@@ -186,7 +188,20 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
         "odometry_noise": source_values("lerobot_rowturn.sim.env", "CornRowTurnEnv")["odometry_noise"],
         "gains": {"mu": mpc["MU"], "nu": mpc["NU"]},
         "commands": list(dict.fromkeys(r["converted_by"] for r in rows)),
+        "real": {
+            "episodes": len(real),
+            "bags": sorted({r["bag"] for r in real}),
+            "unknown": [EXTRAS[f][0] for f in dict.fromkeys(f for r in real for f in r["unknown"])],
+            "resampling": next((r["resampling"] for r in real), None),
+            "unknown_int": UNKNOWN_INT,
+        },
     }
+
+
+def _success_rate(rows: list[dict[str, Any]]) -> float | None:
+    """Share of successes among the episodes whose success is known (None: none is)."""
+    known = [r["outcome"]["success"] for r in rows if r["outcome"]["success"] is not None]
+    return sum(known) / len(known) if known else None
 
 
 def render_card(root: Path, repo_id: str) -> str:

@@ -52,6 +52,9 @@ DEFAULT_CRF = {"h264": 23, "libsvtav1": 30}
 """x264's own default for h264 (LeRobot's 30 blurs small images), LeRobot's default for AV1."""
 CRF_RANGE = {"h264": (0, 51), "libsvtav1": (0, 63)}
 """The CRF values each encoder accepts (libx264 for h264, 8-bit)."""
+REAL_ROBOT_META = ("bag", "bag_window_s", "topics", "resampling", "unknown")
+"""What a real robot's episode (`data.bags`) adds to its sidecar row: where it came from, how it was
+resampled, which step fields it does not know."""
 DATASET_ENTRIES = {"data", "meta", "videos", "images", "README.md"}
 """What a converted dataset's folder holds: anything else there is not ours to delete."""
 
@@ -126,6 +129,7 @@ def _row(
         "image_shape": m["image_shape"],
         "outcome": m["outcome"],
         "converted_by": command,
+        **{k: m[k] for k in REAL_ROBOT_META if k in m},
     }
 
 
@@ -353,8 +357,10 @@ class _Scan:
 
 def _identity(meta: dict[str, Any]) -> tuple:
     """What makes a raw episode (its ``meta.json``) or a sidecar row the same episode: its source and seed,
-    and the task and initial pose, which tell apart equal seeds collected with other settings."""
-    return meta["source"], meta.get("seed"), meta["task_string"], json.dumps(meta.get("initial_pose"))
+    and the task and initial pose, which tell apart equal seeds collected with other settings; a real
+    robot's episode (no seed) is its bag and time window."""
+    origin = meta.get("seed") if meta.get("bag") is None else (meta["bag"], meta["bag_window_s"])
+    return meta["source"], json.dumps(origin), meta["task_string"], json.dumps(meta.get("initial_pose"))
 
 
 def _scan(

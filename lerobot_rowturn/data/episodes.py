@@ -46,7 +46,14 @@ STEP_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
     "perturbed": ("bool", ()),  # the executed command was perturbed (DART-style)
     "segment": ("int8", ()),  # see SEGMENTS
 }
-SOURCES = ("mpc", "teleop", "teleop_synthetic")
+SOURCES = ("mpc", "teleop", "teleop_synthetic", "teleop_real")
+"""``teleop_real``: a person driving a real robot, imported from its ROS bags (`data.bags`)."""
+UNKNOWN_FIELDS = ("velocity", "pose", "phase", "lane", "contacts", "in_contact", "segment")
+"""The step fields that only a simulator knows (true velocity, world pose, task phase, lane, stalk
+contacts, the controller's segment). An episode lists the ones it does not know in ``meta["unknown"]``
+and stores `unknown_value` for them; its outcome's ``success`` is then None."""
+UNKNOWN_INT = -128
+"""What an unknown integer field holds (fits int8; -1 is the headland's lane)."""
 TMP_PREFIX = ".tmp-"
 VERBOSE_ENV = "ROWTURN_VERBOSE"
 """Set (as ``rowturn --verbose`` does) to keep FFmpeg's own log, in worker processes too."""
@@ -180,6 +187,12 @@ def _decode(video: Path, episode: Path, camera: str, meta: dict[str, Any]) -> np
     return np.stack(frames)
 
 
+def unknown_value(name: str) -> np.ndarray:
+    """What step field ``name`` holds where it is unknown: NaN, `UNKNOWN_INT`, or False for a flag."""
+    dtype, shape = np.dtype(STEP_FIELDS[name][0]), STEP_FIELDS[name][1]
+    return np.full(shape, np.nan if dtype.kind == "f" else False if dtype.kind == "b" else UNKNOWN_INT, dtype)
+
+
 def read_episode(path: Path) -> Episode:
     """Read and check one episode's metadata and steps (camera streams are decoded on demand)."""
     path = Path(path)
@@ -203,7 +216,9 @@ def read_episode(path: Path) -> Episode:
         raise EpisodeError(path, "steps.npz", "is missing") from e
     except (OSError, EOFError, ValueError, zipfile.BadZipFile) as e:
         raise EpisodeError(path, "steps.npz", f"is truncated or corrupt ({e})") from e
-    n = meta["num_frames"]
+    n, unknown = meta["num_frames"], set(meta.get("unknown", ()))
+    if bad := unknown - set(UNKNOWN_FIELDS):
+        raise EpisodeError(path, "meta.json", f"lists {sorted(bad)} as unknown; only {UNKNOWN_FIELDS} can be")
     for key, (_, shape) in STEP_FIELDS.items():
         if key == "state":
             shape = (len(state_names(meta)),)
@@ -212,7 +227,7 @@ def read_episode(path: Path) -> Episode:
         a = steps[key]
         if a.shape != (n, *shape):
             raise EpisodeError(path, key, f"has shape {a.shape}, expected {(n, *shape)} (num_frames = {n})")
-        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+        if a.dtype.kind == "f" and key not in unknown and not np.all(np.isfinite(a)):
             raise EpisodeError(path, key, "contains NaN or inf")
     for cam in CAMERAS:
         if not (path / f"{cam}.mp4").is_file():

@@ -58,6 +58,8 @@ def tracks_from_raw(root: str | Path) -> list[Track]:
     tracks = []
     for path in list_episodes(Path(root)):
         meta, steps = read_steps(path, "pose")
+        if meta["field"] is None:  # a real robot's episode: no field, no pose
+            continue
         pose = steps["pose"]
         field = field_from_record(meta["field"], row_length=meta["field_params"]["row_length"])
         tracks.append(Track(pose[:, :2], field, _task(meta["task"]), bool(meta["outcome"]["success"])))
@@ -78,6 +80,8 @@ def tracks_from_dataset(root: str | Path) -> list[Track]:
     pose = np.concatenate([np.stack(t.column("info.pose").to_numpy(zero_copy_only=False)) for t in tables])
     tracks = []
     for row in rows:
+        if row["field"] is None:  # a real robot's episode: no field, no pose
+            continue
         field = field_from_record(row["field"], row_length=row["field_params"]["row_length"])
         xy = pose[index == row["episode_index"], :2]
         tracks.append(Track(xy, field, _task(row["task"]), bool(row["outcome"]["success"])))

@@ -69,7 +69,7 @@ class CornRowTurnEnvConfig(EnvConfig):
     image_width: int = IMAGE_SIZE[1]
     camera_hfov_deg: float = 90.0
     state_features: list[str] = field(default_factory=lambda: list(PAPER_STATE))
-    """What ``observation.state`` holds (`env.STATE_FEATURES`); the paper's is ``[velocity]``."""
+    """What ``observation.state`` holds (`constants.STATE_FEATURES`); the paper's is ``[velocity]``."""
     render_mode: str | None = "rgb_array"
     metrics_path: str | None = None
     """Append one JSON line of row-skip metrics per finished episode here (None: off)."""

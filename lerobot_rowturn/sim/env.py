@@ -11,7 +11,15 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_rowturn.constants import CAMERAS, DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, VIEW_ORDER
+from lerobot_rowturn.constants import (
+    CAMERAS,
+    CONTROL_HZ,
+    DIRECTIONS,
+    IMAGE_SIZE,
+    INITIAL_CONDITIONS,
+    STATE_FEATURES,
+    VIEW_ORDER,
+)
 from lerobot_rowturn.sim.field import Field, generate_field, make_field_config
 from lerobot_rowturn.sim.render import CameraRig
 from lerobot_rowturn.sim.robot import OMEGA_MAX, V_MAX, velocity_indices, wheel_speeds
@@ -23,13 +31,8 @@ SETTLE_S = 0.2
 CONTACT_GAP_S = 0.5
 """A stalk touched again after this long without contact counts as a new contact."""
 NOISE_BANK = 4
-STATE_FEATURES: dict[str, tuple[str, ...]] = {
-    "velocity": ("v", "omega"),
-    "heading": ("heading",),
-    "displacement": ("dx", "dy"),
-    "goal": ("turn_sign", "rows_to_skip"),
-}
-"""What ``agent_pos`` can hold, in this order, and the names of its entries.
+PAPER_STATE = ("velocity",)
+"""The paper's state. How the env measures each of `STATE_FEATURES` (what ``agent_pos`` can hold):
 
 ``velocity``: measured body ``[v, omega]`` (m/s, rad/s; wheel odometry with white noise), the paper's
 state. ``heading``: IMU heading (rad) relative to the start row, unwrapped (a left U-turn ends near +pi):
@@ -38,7 +41,6 @@ per-episode gyro bias (`GYRO_BIAS`). ``displacement``: wheel-odometry position (
 start row's frame (x along the rows, y to the left), integrated from the measured speed with a
 per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
 ``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip."""
-PAPER_STATE = ("velocity",)
 HEADING_INIT_NOISE = np.deg2rad(1.0)
 GYRO_BIAS = 0.003
 """Standard deviation (rad/s) of the per-episode gyro bias: about 5 deg of drift over a 30 s episode."""
@@ -124,7 +126,7 @@ class CornRowTurnEnv(gym.Env):
     ``initial_condition`` for that episode.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
 
     def __init__(
         self,
@@ -135,7 +137,7 @@ class CornRowTurnEnv(gym.Env):
         start_lane: int | None = None,
         initial_condition: str | Sequence[str] = ("in_row", "row_end"),
         init_noise_scale: float = 1.0,
-        control_hz: int = 10,
+        control_hz: int = CONTROL_HZ,
         image_height: int = IMAGE_SIZE[0],
         image_width: int = IMAGE_SIZE[1],
         camera_hfov_deg: float = 90.0,
