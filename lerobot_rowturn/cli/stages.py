@@ -28,6 +28,7 @@ STAGES = {
     "import-bag": "lerobot_rowturn.cli.import_bag",
     "convert": "lerobot_rowturn.cli.convert",
     "push": "lerobot_rowturn.cli.push",
+    "push-env": "lerobot_rowturn.cli.push_env",
     "eval": "lerobot_rowturn.cli.evaluate",
     "compare": "lerobot_rowturn.cli.compare",
     "quickstart": "lerobot_rowturn.cli.quickstart",
