@@ -82,7 +82,7 @@ def test_rerun_skips_episodes_on_disk(collected):
     assert before == {p.name: (p / "meta.json").stat().st_mtime_ns for p in list_episodes(out)}
 
 
-def test_worker_count_does_not_change_results(collected, tmp_path):
+def test_worker_count_does_not_change_results_or_files(collected, tmp_path):
     out, _ = collected
     collect.run(
         _args(tmp_path, "--episodes", "2", "--workers", "1", "--max-steps", "40", "--perturb", "dart")
@@ -93,6 +93,8 @@ def test_worker_count_does_not_change_results(collected, tmp_path):
         assert json.dumps(episode.meta["outcome"]) == json.dumps(other.meta["outcome"])
         for key in ("action", "command", "pose", "segment"):
             assert np.array_equal(episode.steps[key], other.steps[key]), (name, key)
+        for file in ("steps.npz", "front.mp4", "left.mp4", "right.mp4"):  # the same bytes, in any process
+            assert (episode.path / file).read_bytes() == (other.path / file).read_bytes(), (name, file)
 
 
 def test_unknown_rows_to_skip_is_rejected():

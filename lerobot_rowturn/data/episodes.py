@@ -6,7 +6,8 @@ Format version 1, one folder per episode (no pickle anywhere)::
       meta.json          version, source, seed, field preset and parameters, field summary, task,
                          initial condition and pose, fps, cameras, image shape, num_frames, outcome
       steps.npz          per-frame arrays, all of length num_frames (see `STEP_FIELDS`)
-      front.mp4 left.mp4 right.mp4   the camera streams, H.264 (CRF 17, yuv444p), one frame per step
+      front.mp4 left.mp4 right.mp4   the camera streams, H.264 (CRF 17, yuv444p, BT.601), one frame per step;
+                         the same seed and settings give the same bytes in any process
 
 Frame ``t`` holds the observation seen before step ``t`` (images, ``state``) and the ``action`` the
 source chose for it, the convention LeRobotDataset uses. Episodes are written into a hidden temporary
@@ -64,6 +65,12 @@ if not os.environ.get(VERBOSE_ENV):
     av.logging.set_libav_level(av.logging.ERROR)
 
 
+_BT601 = np.array(
+    [[65.481, 128.553, 24.966], [-37.797, -74.203, 112.0], [112.0, -93.786, -18.214]], np.float32
+) / np.float32(255)
+_BT601_OFFSET = np.array([16.0, 128.0, 128.0], np.float32)[:, None, None]
+
+
 class EpisodeError(ValueError):
     """A raw episode is missing, truncated or inconsistent; names the episode and the field."""
 
@@ -116,7 +123,9 @@ class EpisodeWriter:
             container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
             stream = container.add_stream("libx264", rate=fps)
             stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
-            stream.options = {"crf": "17", "preset": "veryfast", "g": "30"}
+            # x264's macroblock-tree rate control reads memory it never wrote, so its output would depend
+            # on what the process did before (a worker's second episode); without it the bytes are repeatable.
+            stream.options = {"crf": "17", "preset": "veryfast", "g": "30", "x264-params": "mbtree=0"}
             self._containers[cam], self._streams[cam] = container, stream
 
     def add(self, images: dict[str, np.ndarray], **step: Any) -> None:
@@ -125,7 +134,7 @@ class EpisodeWriter:
         if missing:
             raise ValueError(f"step is missing fields {sorted(missing)}")
         for cam in CAMERAS:
-            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(images[cam]), format="rgb24")
+            frame = av.VideoFrame.from_ndarray(rgb_to_yuv444(images[cam]), format="yuv444p")
             for packet in self._streams[cam].encode(frame):
                 self._containers[cam].mux(packet)
         for k in STEP_FIELDS:
@@ -162,6 +171,14 @@ class EpisodeWriter:
         """Drop the episode; nothing is left on disk."""
         self._close_videos()
         shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def rgb_to_yuv444(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) RGB as (3, H, W) planar BT.601 limited-range YUV, what FFmpeg assumes for untagged
+    video. Converting here rather than in FFmpeg's scaler makes the encoded bytes the same in every
+    process: the scaler's SIMD paths, picked by where its buffers happen to lie, round differently."""
+    yuv = np.tensordot(_BT601, rgb.astype(np.float32), axes=([1], [2])) + _BT601_OFFSET
+    return np.clip(np.rint(yuv), 0, 255).astype(np.uint8)
 
 
 def _jsonable(value: Any) -> Any:
