@@ -3,13 +3,15 @@
     python benchmarks/bench_mpc.py [--episodes 4] [--planner-seeds 0] [--collect 0]
 
 Targets: solve median <= 10 ms and p95 <= 30 ms; collection >= 10 episodes/min with 2 workers at the
-default camera size. ``--planner-seeds N`` runs both turn shapes on seeds ``0..N-1`` (both directions,
+default camera size; with Ray installed, the same collection as Ray tasks and its rate over the local
+workers' (``ray_over_local``). ``--planner-seeds N`` runs both turn shapes on seeds ``0..N-1`` (both directions,
 skip 1-2, both initial conditions) and reports success and plant contacts.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import tempfile
@@ -61,14 +63,14 @@ def compare_planners(seeds: int) -> dict[str, dict[str, float]]:
     return results
 
 
-def collection_rate(episodes: int, workers: int = 2) -> dict[str, Any]:
+def collection_rate(episodes: int, workers: int = 2, ray: bool = False) -> dict[str, Any]:
+    """``rowturn collect --expert=mpc`` on ``workers`` local processes, or as tasks on a local Ray of as
+    many CPUs (its start-up included, as a user sees it)."""
     parser = argparse.ArgumentParser()
     collect.add_arguments(parser)
     with tempfile.TemporaryDirectory() as out:
-        args = parser.parse_args(
-            ["--episodes", str(episodes), "--workers", str(workers), "--seed", "5000", "--out", out]
-        )
-        return collect.run(args)
+        argv = ["--episodes", str(episodes), "--workers", str(workers), "--seed", "5000", "--out", out]
+        return collect.run(parser.parse_args(argv + (["--ray"] if ray else [])))
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -84,6 +86,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.collect:
         rate = collection_rate(args.collect)
         results["collection"] = {k: rate[k] for k in ("episodes", "success_rate", "episodes_per_min")}
+        if importlib.util.find_spec("ray") is not None:  # the same episodes as Ray tasks, right after
+            ray_rate = collection_rate(args.collect, ray=True)
+            results["collection_ray"] = {
+                k: ray_rate[k] for k in ("episodes", "success_rate", "episodes_per_min")
+            }
+            results["ray_over_local"] = round(ray_rate["episodes_per_min"] / rate["episodes_per_min"], 3)
     print(json.dumps(results, sort_keys=True))
     return results
 

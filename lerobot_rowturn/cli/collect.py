@@ -4,7 +4,8 @@ Episode ``k`` uses seed ``seed + k``; an episode already on disk (same source an
 stored outcome counted. One on disk that does not read back whole (`episodes.read_episode`) is moved aside
 to ``.damaged-<episode>`` in ``--out`` (kept, and ignored by ``convert``) and collected again. Each worker
 owns one env, so results do not depend on the number of workers. The options are checked (env, expert)
-before any worker starts.
+before any worker starts. ``--ray`` runs the episodes as Ray tasks instead (one env per Ray worker
+process; a task whose worker dies is retried, and what it left half-written is removed at the end).
 Failed episodes are written too (their outcome says so). The experts are those of
 `lerobot_rowturn.experts.registry`.
 """
@@ -13,9 +14,11 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -23,7 +26,13 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.data.episodes import EpisodeError, crash_stats, read_episode, remove_stale_temporaries
+from lerobot_rowturn.data.episodes import (
+    VERBOSE_ENV,
+    EpisodeError,
+    crash_stats,
+    read_episode,
+    remove_stale_temporaries,
+)
 from lerobot_rowturn.data.recording import episode_id
 from lerobot_rowturn.experts.registry import EXPERTS
 
@@ -32,6 +41,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_expert_arguments(parser)
     parser.add_argument("--episodes", type=int, default=10, help="number of episodes")
     parser.add_argument("--workers", type=int, default=2, help="parallel worker processes, one env each")
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const=LOCAL_RAY,
+        metavar="ADDRESS",
+        help="run the episodes as Ray tasks (pip install lerobot_env_rowturn[ray]): alone, on a local Ray "
+        "of --workers CPUs; with an address (auto, or ray://HEAD:10001), on that cluster, whose every node "
+        "must see --out as the same shared folder",
+    )
     parser.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
     parser.add_argument(
         "--out",
@@ -58,6 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+LOCAL_RAY = "local"
+RAY_RETRIES = 3
+"""A Ray task whose worker process dies (killed, node lost) is run again up to this many times."""
 _worker: dict[str, Any] = {}
 
 
@@ -82,6 +103,45 @@ def _collect_one(seed: int) -> dict[str, Any]:
         extra_meta={"collection": collection_settings(args)},
     )
     return {"seed": seed, **outcome}
+
+
+def _ray_episode(args: argparse.Namespace, seed: int) -> dict[str, Any]:
+    """One episode in a Ray worker process, which builds its env on its first task."""
+    if _worker.get("args") != args:
+        _init_worker(args)
+    return _collect_one(seed)
+
+
+def _run_pool(args: argparse.Namespace, seeds: list[int], done: Callable[[dict[str, Any]], None]) -> None:
+    context = mp.get_context("forkserver")
+    workers = min(args.workers, len(seeds))
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(args,)) as pool:
+        for future in as_completed([pool.submit(_collect_one, s) for s in seeds]):
+            done(future.result())
+
+
+def _run_ray(args: argparse.Namespace, seeds: list[int], done: Callable[[dict[str, Any]], None]) -> None:
+    try:
+        import ray
+    except ModuleNotFoundError as e:
+        raise ValueError("--ray needs Ray: pip install 'lerobot_env_rowturn[ray]'") from e
+    local = args.ray == LOCAL_RAY
+    env_vars = {k: os.environ[k] for k in ("MUJOCO_GL", VERBOSE_ENV) if k in os.environ}
+    ray.init(
+        address=None if local else args.ray,
+        num_cpus=args.workers if local else None,
+        include_dashboard=False,
+        log_to_driver=False,
+        runtime_env={"env_vars": env_vars},
+    )
+    try:
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_episode)
+        pending = [task.remote(args, s) for s in seeds]
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            done(ray.get(finished[0]))
+    finally:
+        ray.shutdown()
 
 
 def collection_settings(args: argparse.Namespace) -> dict[str, Any]:
@@ -161,19 +221,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     todo = [s for s in seeds if s not in outcomes]
     start = time.perf_counter()
     if todo:
-        workers = min(args.workers, len(todo))
-        context = mp.get_context("forkserver")
-        with (
-            ProcessPoolExecutor(
-                workers, mp_context=context, initializer=_init_worker, initargs=(args,)
-            ) as pool,
-            tqdm(total=len(todo), desc=f"collect {args.expert}", unit="ep") as bar,
-        ):
-            for future in as_completed([pool.submit(_collect_one, s) for s in todo]):
-                result = future.result()
+        with tqdm(total=len(todo), desc=f"collect {args.expert}", unit="ep") as bar:
+
+            def done(result: dict[str, Any]) -> None:
                 outcomes[result["seed"]] = result
                 bar.update()
                 bar.set_postfix(success=sum(o["success"] for o in outcomes.values()))
+
+            (_run_ray if args.ray else _run_pool)(args, todo, done)
+        remove_stale_temporaries(out)  # what a killed worker was writing
     seconds = time.perf_counter() - start
     summary = summarize([outcomes[s] for s in seeds], seconds, len(todo), out)
     if args.expert == "synthetic-teleop":
