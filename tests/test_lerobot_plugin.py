@@ -232,6 +232,29 @@ def test_rowturn_eval_policy(checkpoint, tmp_path):
     assert (tmp_path / "birdseye.png").is_file() and (tmp_path / "metrics.md").is_file()
 
 
+@pytest.mark.slow
+def test_rowturn_eval_policy_on_ray_matches_one_local_run(checkpoint, tmp_path):
+    """``--ray``: blocks of --batch-size seeds as Ray tasks, each its own lerobot-eval, merged by seed. The
+    episodes are the same (field, task, start pose per seed); the diffusion policy's sampling noise is not,
+    as each lerobot-eval seeds torch once for its own episodes."""
+    pytest.importorskip("ray")
+    model, _ = checkpoint
+    argv = [f"--policy.path={model}", "--episodes=3", "--batch-size=1", "--episode-length=8", "--seed=40"]
+    _rowturn_eval([*argv, f"--out={tmp_path / 'local'}"])
+    _rowturn_eval([*argv, "--ray", f"--out={tmp_path / 'ray'}"])
+    local, ray = (read_jsonl(tmp_path / d / "episodes.jsonl") for d in ("local", "ray"))
+    assert [r["seed"] for r in ray] == [40, 41, 42]
+    same = ("seed", "field", "initial_condition", "start_lane", "target_lane", "direction", "rows_to_skip")
+    assert [{k: r[k] for k in same} for r in ray] == [{k: r[k] for k in same} for r in local]
+    assert [r["trajectory"][0] for r in ray] == [r["trajectory"][0] for r in local]  # the start pose
+    assert len({r["run_id"] for r in ray}) == 1
+    assert sorted(p.name for p in (tmp_path / "ray" / "blocks").iterdir()) == [
+        "000000040",
+        "000000041",
+        "000000042",
+    ]
+
+
 def test_rowturn_eval_mpc_expert(tmp_path):
     summary = _rowturn_eval(
         [

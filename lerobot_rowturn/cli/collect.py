@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
-import os
 import sys
 import time
 from collections import Counter
@@ -26,13 +25,8 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.data.episodes import (
-    VERBOSE_ENV,
-    EpisodeError,
-    crash_stats,
-    read_episode,
-    remove_stale_temporaries,
-)
+from lerobot_rowturn.cli.ray_tasks import add_ray_argument, run_ray_tasks
+from lerobot_rowturn.data.episodes import EpisodeError, crash_stats, read_episode, remove_stale_temporaries
 from lerobot_rowturn.data.recording import episode_id
 from lerobot_rowturn.experts.registry import EXPERTS
 
@@ -41,15 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     options.add_expert_arguments(parser)
     parser.add_argument("--episodes", type=int, default=10, help="number of episodes")
     parser.add_argument("--workers", type=int, default=2, help="parallel worker processes, one env each")
-    parser.add_argument(
-        "--ray",
-        nargs="?",
-        const=LOCAL_RAY,
-        metavar="ADDRESS",
-        help="run the episodes as Ray tasks (pip install lerobot_env_rowturn[ray]): alone, on a local Ray "
-        "of --workers CPUs; with an address (auto, or ray://HEAD:10001), on that cluster, whose every node "
-        "must see --out as the same shared folder",
-    )
+    add_ray_argument(parser, "--workers")
     parser.add_argument("--seed", type=int, default=0, help="episode k uses seed + k")
     parser.add_argument(
         "--out",
@@ -76,9 +62,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-LOCAL_RAY = "local"
-RAY_RETRIES = 3
-"""A Ray task whose worker process dies (killed, node lost) is run again up to this many times."""
 _worker: dict[str, Any] = {}
 
 
@@ -121,27 +104,7 @@ def _run_pool(args: argparse.Namespace, seeds: list[int], done: Callable[[dict[s
 
 
 def _run_ray(args: argparse.Namespace, seeds: list[int], done: Callable[[dict[str, Any]], None]) -> None:
-    try:
-        import ray
-    except ModuleNotFoundError as e:
-        raise ValueError("--ray needs Ray: pip install 'lerobot_env_rowturn[ray]'") from e
-    local = args.ray == LOCAL_RAY
-    env_vars = {k: os.environ[k] for k in ("MUJOCO_GL", VERBOSE_ENV) if k in os.environ}
-    ray.init(
-        address=None if local else args.ray,
-        num_cpus=args.workers if local else None,
-        include_dashboard=False,
-        log_to_driver=False,
-        runtime_env={"env_vars": env_vars},
-    )
-    try:
-        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_episode)
-        pending = [task.remote(args, s) for s in seeds]
-        while pending:
-            finished, pending = ray.wait(pending, num_returns=1)
-            done(ray.get(finished[0]))
-    finally:
-        ray.shutdown()
+    run_ray_tasks(args.ray, args.workers, _ray_episode, [(args, s) for s in seeds], done)
 
 
 def collection_settings(args: argparse.Namespace) -> dict[str, Any]:

@@ -5,13 +5,16 @@ from the checkpoint) and reads the metrics JSON lines its envs write; ``--expert
 from ``rowturn collect``'s registry in this process, through the same metrics wrapper. Episode ``k``
 uses seed ``seed + k``. Writes to ``--out``: ``episodes.jsonl`` (one line per episode, with its poses),
 ``metrics.json``, ``metrics.md``, ``birdseye.png`` (with ``--demos`` next to the rollouts) and, for a
-policy, lerobot-eval's own output under ``lerobot_eval/``.
+policy, lerobot-eval's own output under ``lerobot_eval/``. ``--ray`` splits the episodes into blocks of
+``--batch-size`` consecutive seeds, evaluates each block as a Ray task (its own lerobot-eval, or expert
+rollouts) into ``blocks/`` and merges them in seed order: the same episodes as one local run.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import uuid
@@ -19,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
+from lerobot_rowturn.cli.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.constants import IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
@@ -66,7 +70,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         help="actions executed per predicted chunk before re-planning (default: the checkpoint's)",
     )
-    parser.add_argument("--batch-size", type=int, default=2, help="lerobot-eval's parallel envs")
+    parser.add_argument(
+        "--batch-size",
+        type=int,
+        default=2,
+        help="lerobot-eval's parallel envs; with --ray, a task's episodes",
+    )
+    add_ray_argument(parser, "all this machine's")
     parser.add_argument("--device", default="cpu", help="policy device (cpu, cuda)")
     parser.add_argument(
         "--demos", type=Path, help="raw episodes or a LeRobotDataset to plot beside the rollouts"
@@ -189,6 +199,28 @@ def run_expert(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     return records
 
 
+def _evaluate(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
+    """One block of episodes, in this process or a Ray worker: a policy through lerobot-eval, or an expert."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / EPISODES_FILE).unlink(missing_ok=True)
+    return run_policy(args, out) if args.policy_path else run_expert(args, out)
+
+
+def run_blocks(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
+    """The episodes in blocks of ``--batch-size`` seeds as Ray tasks, merged into ``out`` by seed."""
+    blocks = []
+    for start in range(args.seed, args.seed + args.episodes, args.batch_size):
+        n = min(args.batch_size, args.seed + args.episodes - start)
+        block = argparse.Namespace(**{**vars(args), "seed": start, "episodes": n, "ray": None})
+        blocks.append((block, out / "blocks" / f"{start:09d}"))
+    records: list[dict[str, Any]] = []
+    run_ray_tasks(args.ray, os.cpu_count() or 1, _evaluate, blocks, records.extend)
+    run_id = uuid.uuid4().hex[:12]  # one run, as readers of episodes.jsonl expect (`read_jsonl`)
+    records = [{**r, "run_id": run_id} for r in sorted(records, key=lambda r: r["seed"])]
+    (out / EPISODES_FILE).write_text("".join(json.dumps(r) + "\n" for r in records))
+    return records
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from lerobot_rowturn.evaluation.metrics import aggregate, markdown_table
     from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records
@@ -197,10 +229,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError("--episodes must be >= 1")
     if args.n_action_steps is not None and (args.n_action_steps < 1 or not args.policy_path):
         raise ValueError("--policy.n_action_steps must be >= 1 and needs --policy.path")
+    if args.batch_size < 1:
+        raise ValueError("--batch-size must be >= 1")
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    (out / EPISODES_FILE).unlink(missing_ok=True)
-    episodes = run_policy(args, out) if args.policy_path else run_expert(args, out)
+    episodes = run_blocks(args, out) if args.ray else _evaluate(args, out)
     if len(episodes) != args.episodes:
         raise ValueError(f"expected {args.episodes} episodes in {out / EPISODES_FILE}, found {len(episodes)}")
     who = f"policy {args.policy_path}" if args.policy_path else f"expert {args.expert}"
