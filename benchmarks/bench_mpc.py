@@ -4,8 +4,8 @@
 
 Targets: solve median <= 10 ms and p95 <= 30 ms; collection >= 10 episodes/min with 2 workers at the
 default camera size; with Ray installed, the same collection as Ray tasks and its rate over the local
-workers' (``ray_over_local``). ``--planner-seeds N`` runs both turn shapes on seeds ``0..N-1`` (both directions,
-skip 1-2, both initial conditions) and reports success and plant contacts.
+workers' (``ray_over_local``). ``--planner-seeds N`` runs both turn shapes on seeds ``0..N-1`` (both
+directions, skip 1-2, both initial conditions) and reports success and plant contacts.
 """
 
 from __future__ import annotations

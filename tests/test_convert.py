@@ -299,6 +299,30 @@ def test_cli_stage_and_workers_match(mixed: tuple[Path, dict], raw: dict[str, Pa
         np.testing.assert_array_equal(np.stack(ours[key]), np.stack(ref[key]))
 
 
+@pytest.mark.slow
+def test_ray_shards_match(mixed: tuple[Path, dict], raw: dict[str, Path], tmp_path: Path) -> None:
+    """``--ray``: the two shards as tasks on a local Ray, merged as the local workers' are."""
+    pytest.importorskip("ray")
+    parser = argparse.ArgumentParser()
+    convert_stage.add_arguments(parser)
+    root = tmp_path / "ds"
+    argv = [
+        str(raw["mpc"]),
+        str(raw["teleop"]),
+        "--repo-id=local/x",
+        f"--root={root}",
+        "--workers=2",
+        "--ray",
+    ]
+    summary = convert_stage.run(parser.parse_args([*argv, "--no-progress"]))
+    assert summary["episodes"] == 5 and summary["ray"] == "local"
+    assert [r["episode_index"] for r in _sidecar(root)] == list(range(5))
+    ours, ref = _columns(_open(root)), _columns(_open(mixed[0]))
+    for key in ("observation.state", "action", "info.pose", "episode_index", "index", "task_index"):
+        np.testing.assert_array_equal(np.stack(ours[key]), np.stack(ref[key]))
+    _no_leftovers(root)
+
+
 def _tree(path: Path) -> dict[str, bytes]:
     return {p.relative_to(path).as_posix(): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 

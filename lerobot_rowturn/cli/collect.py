@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.cli.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.data.episodes import EpisodeError, crash_stats, read_episode, remove_stale_temporaries
+from lerobot_rowturn.data.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.data.recording import episode_id
 from lerobot_rowturn.experts.registry import EXPERTS
 

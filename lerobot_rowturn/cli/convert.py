@@ -15,6 +15,7 @@ from typing import Any
 
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
+from lerobot_rowturn.data.ray_tasks import add_ray_argument
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=int, default=1, help="convert in this many processes, then merge the shards"
     )
+    add_ray_argument(parser, "--workers", what="the --workers shards")
     existing = parser.add_mutually_exclusive_group()
     existing.add_argument("--overwrite", action="store_true", help="replace an existing dataset at --root")
     existing.add_argument("--append", action="store_true", help="add episodes to the dataset at --root")
@@ -63,7 +65,7 @@ def _command_line(args: argparse.Namespace) -> str:
     ]
     parts += [
         f"--{k}={getattr(args, k)}"
-        for k in ("sources", "state", "vcodec", "crf")
+        for k in ("sources", "state", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
     flags = ("only_success", "overwrite", "append", "skip_bad", "push", "private")
@@ -83,6 +85,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         vcodec=args.vcodec,
         crf=args.crf,
         workers=args.workers,
+        ray=args.ray,
         mode="overwrite" if args.overwrite else "append" if args.append else "create",
         skip_bad=args.skip_bad,
         push=args.push,

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.cli.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.constants import IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
+from lerobot_rowturn.data.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
 EPISODES_FILE = "episodes.jsonl"

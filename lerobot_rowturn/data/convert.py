@@ -224,6 +224,11 @@ def _shard(
     return out
 
 
+def _numbered_shard(index: int, *args: Any) -> tuple[int, _Written]:
+    """`_shard` as a Ray task: results come back as they finish, so each says which shard it was."""
+    return index, _shard(*args)
+
+
 def _init_worker(parent: int) -> None:
     """Worker initializer: exit as soon as the converting process ``parent`` is gone, SIGKILLed too.
 
@@ -262,13 +267,36 @@ def _convert_parallel(
     items: list[_Item],
     workers: int,
     bar: Any,
+    ray: str | None = None,
 ) -> _Written:
-    """Write shards in ``workers`` processes, then merge ``existing`` (if any) and the shards into ``new``."""
-    from lerobot.datasets.aggregate import aggregate_datasets
-
+    """Write shards in ``workers`` processes (or as Ray tasks on the cluster ``ray``, `ray_tasks.LOCAL`
+    for a local one of ``workers`` CPUs), then merge ``existing`` (if any) and the shards into ``new``."""
     repo_id, fps, features, encoder, skip_bad, command = args
     shards = _split(items, workers)
     roots = [work / f"shard-{i}" for i in range(len(shards))]
+    if ray is not None:
+        from lerobot_rowturn.data.ray_tasks import run_ray_tasks
+
+        by_index: dict[int, _Written] = {}
+
+        def done(result: tuple[int, _Written]) -> None:
+            index, written = result
+            by_index[index] = written
+            bar.update(sum(b - a for it in shards[index] for a, b in it.runs))
+
+        calls = [
+            (i, r, *args[:4], s, skip_bad, command)
+            for i, (r, s) in enumerate(zip(roots, shards, strict=True))
+        ]
+        run_ray_tasks(ray, workers, _numbered_shard, calls, done)
+        return _merge(
+            repo_id,
+            roots,
+            [by_index[i] for i in range(len(shards))],
+            existing,
+            new,
+            offset,
+        )
     results = []
     # forkserver: workers fork from one clean process that imported LeRobot once (spawn imports it per worker)
     ctx = get_context("forkserver")
@@ -283,6 +311,20 @@ def _convert_parallel(
         for future, shard in zip(futures, shards, strict=True):
             results.append(future.result())
             bar.update(sum(b - a for it in shard for a, b in it.runs))
+    return _merge(repo_id, roots, results, existing, new, offset)
+
+
+def _merge(
+    repo_id: str,
+    roots: list[Path],
+    results: list[_Written],
+    existing: Path | None,
+    new: Path,
+    offset: int,
+) -> _Written:
+    """Merge ``existing`` (if any) and the written shards into ``new``; their rows, from index ``offset``."""
+    from lerobot.datasets.aggregate import aggregate_datasets
+
     done = [(r, res) for r, res in zip(roots, results, strict=True) if res.rows]
     sources = ([existing] if existing else []) + [r for r, _ in done]
     aggregate_datasets([repo_id] * len(sources), repo_id, roots=sources, aggr_root=new)
@@ -472,6 +514,7 @@ def convert(
     vcodec: str | None = None,
     crf: int | None = None,
     workers: int = 1,
+    ray: str | None = None,
     mode: Literal["create", "overwrite", "append"] = "create",
     skip_bad: bool = False,
     push: bool = False,
@@ -489,8 +532,10 @@ def convert(
     and every episode must record the same): one collection then serves datasets of fewer state features
     (``["v", "omega"]``, the paper's). ``workers > 1`` writes shards in forkserver processes (which exit
     with this one, even when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a
-    calling script needs the ``if __name__ == "__main__":`` guard). Returns the run's summary, which
-    lists skipped ``duplicates``.
+    calling script needs the ``if __name__ == "__main__":`` guard). With ``ray`` (an address, or
+    `ray_tasks.LOCAL` for a local Ray of ``workers`` CPUs) the ``workers`` shards are Ray tasks instead,
+    which on a cluster needs ``raw_dirs`` and ``root`` on a shared file system. Returns the run's summary,
+    which lists skipped ``duplicates``.
 
     Raises:
         EpisodeError: a raw episode is bad (unless ``skip_bad``); ``root`` is left untouched.
@@ -524,7 +569,7 @@ def convert(
         skip_bad,
         seen,
     )
-    out = _write_dataset(root, repo_id, target, scan.items, workers, append, skip_bad, command, progress)
+    out = _write_dataset(root, repo_id, target, scan.items, workers, ray, append, skip_bad, command, progress)
 
     seconds = time.perf_counter() - start
     summary: dict[str, Any] = {
@@ -542,6 +587,7 @@ def convert(
         "crash_frames_dropped": scan.crash_dropped,
         "mode": "append" if append else mode,
         "workers": workers,
+        "ray": ray,
         "vcodec": target.encoder.vcodec,
         "crf": target.encoder.crf,
     }
@@ -620,6 +666,7 @@ def _write_dataset(
     target: _Target,
     items: list[_Item],
     workers: int,
+    ray: str | None,
     append: bool,
     skip_bad: bool,
     command: str,
@@ -638,7 +685,7 @@ def _write_dataset(
     new = work / "dataset"
     try:
         with tqdm(total=total, unit="frame", desc="convert", disable=not progress) as bar:
-            if workers == 1 or len(items) == 1:
+            if (workers == 1 and ray is None) or len(items) == 1:
                 if append:
                     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -662,7 +709,9 @@ def _write_dataset(
             else:
                 args = (repo_id, target.fps, features, target.encoder, skip_bad, command)
                 existing = root if append else None
-                out = _convert_parallel(work, new, existing, len(target.old_rows), args, items, workers, bar)
+                out = _convert_parallel(
+                    work, new, existing, len(target.old_rows), args, items, workers, bar, ray
+                )
         if not out.rows:
             raise ValueError(f"nothing left to convert: all {len(items)} episodes were bad")
         rows = target.old_rows + out.rows

@@ -1,4 +1,5 @@
-"""Ray for the stages that run many independent episodes (``collect --ray``, ``eval --ray``).
+"""Ray for the pipeline's many independent pieces: episodes (``collect --ray``, ``eval --ray``) and
+dataset shards (``convert --ray``).
 
 No address starts a local Ray of the given CPUs for the run and stops it after; an address (``auto``, or
 ``ray://HEAD:10001``) joins that cluster. Each call is one task on one CPU; a task whose worker process
@@ -20,15 +21,16 @@ FORWARDED_ENV = ("MUJOCO_GL", "HF_HUB_OFFLINE", VERBOSE_ENV)
 """Environment variables the Ray workers get from the command's environment."""
 
 
-def add_ray_argument(parser: argparse.ArgumentParser, local_cpus: str) -> None:
+def add_ray_argument(parser: argparse.ArgumentParser, local_cpus: str, what: str = "the episodes") -> None:
+    """``--ray [ADDRESS]`` for a stage that runs ``what`` as tasks."""
     parser.add_argument(
         "--ray",
         nargs="?",
         const=LOCAL,
         metavar="ADDRESS",
-        help="run the episodes as Ray tasks (pip install lerobot_env_rowturn[ray]): alone, on a local Ray "
+        help=f"run {what} as Ray tasks (pip install lerobot_env_rowturn[ray]): alone, on a local Ray "
         f"of {local_cpus} CPUs; with an address (auto, or ray://HEAD:10001), on that cluster, whose "
-        "every node must see --out as the same shared folder",
+        "every node must see the input and output folders at the same shared paths",
     )
 
 
