@@ -213,8 +213,16 @@ def run_blocks(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         n = min(args.batch_size, args.seed + args.episodes - start)
         block = argparse.Namespace(**{**vars(args), "seed": start, "episodes": n, "ray": None})
         blocks.append((block, out / "blocks" / f"{start:09d}"))
+    from tqdm import tqdm
+
     records: list[dict[str, Any]] = []
-    run_ray_tasks(args.ray, os.cpu_count() or 1, _evaluate, blocks, records.extend)
+    with tqdm(total=args.episodes, desc="eval blocks", unit="ep") as bar:
+
+        def done(block: list[dict[str, Any]]) -> None:
+            records.extend(block)
+            bar.update(len(block))
+
+        run_ray_tasks(args.ray, os.cpu_count() or 1, _evaluate, blocks, done)
     run_id = uuid.uuid4().hex[:12]  # one run, as readers of episodes.jsonl expect (`read_jsonl`)
     records = [{**r, "run_id": run_id} for r in sorted(records, key=lambda r: r["seed"])]
     (out / EPISODES_FILE).write_text("".join(json.dumps(r) + "\n" for r in records))
