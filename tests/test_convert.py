@@ -94,6 +94,13 @@ def _columns(ds) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in table.items()}
 
 
+def _same_frames(root: Path, reference: Path) -> None:
+    """The datasets at ``root`` and ``reference`` hold the same non-image frames, in the same order."""
+    ours, ref = _columns(_open(root)), _columns(_open(reference))
+    for key in ("observation.state", "action", "info.pose", "episode_index", "index", "task_index"):
+        np.testing.assert_array_equal(np.stack(ours[key]), np.stack(ref[key]))
+
+
 def _sidecar(root: Path) -> list[dict]:
     return [json.loads(line) for line in (root / SIDECAR).read_text().splitlines()]
 
@@ -294,9 +301,7 @@ def test_cli_stage_and_workers_match(mixed: tuple[Path, dict], raw: dict[str, Pa
     rows = _sidecar(root)
     assert [r["episode_index"] for r in rows] == list(range(5))
     assert rows[0]["converted_by"].startswith("rowturn convert ") and "--workers=2" in rows[0]["converted_by"]
-    ours, ref = _columns(_open(root)), _columns(_open(mixed[0]))
-    for key in ("observation.state", "action", "info.pose", "episode_index", "index", "task_index"):
-        np.testing.assert_array_equal(np.stack(ours[key]), np.stack(ref[key]))
+    _same_frames(root, mixed[0])
 
 
 @pytest.mark.slow
@@ -317,9 +322,7 @@ def test_ray_shards_match(mixed: tuple[Path, dict], raw: dict[str, Path], tmp_pa
     summary = convert_stage.run(parser.parse_args([*argv, "--no-progress"]))
     assert summary["episodes"] == 5 and summary["ray"] == "local"
     assert [r["episode_index"] for r in _sidecar(root)] == list(range(5))
-    ours, ref = _columns(_open(root)), _columns(_open(mixed[0]))
-    for key in ("observation.state", "action", "info.pose", "episode_index", "index", "task_index"):
-        np.testing.assert_array_equal(np.stack(ours[key]), np.stack(ref[key]))
+    _same_frames(root, mixed[0])
     _no_leftovers(root)
 
 

@@ -91,11 +91,7 @@ def _env_config(
     return CornRowTurnEnvConfig(
         state_features=state,
         episode_length=args.episode_length,
-        preset=args.preset,
-        direction=args.direction,
-        rows_to_skip=args.rows_to_skip,
-        initial_condition=args.initial_condition,
-        init_noise_scale=args.init_noise_scale,
+        **options.task_settings(args),
         image_height=height,
         image_width=width,
         metrics_path=None if metrics_path is None else str(metrics_path),
@@ -208,13 +204,13 @@ def _evaluate(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
 
 def run_blocks(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     """The episodes in blocks of ``--batch-size`` seeds as Ray tasks, merged into ``out`` by seed."""
+    from tqdm import tqdm
+
     blocks = []
     for start in range(args.seed, args.seed + args.episodes, args.batch_size):
         n = min(args.batch_size, args.seed + args.episodes - start)
         block = argparse.Namespace(**{**vars(args), "seed": start, "episodes": n, "ray": None})
         blocks.append((block, out / "blocks" / f"{start:09d}"))
-    from tqdm import tqdm
-
     records: list[dict[str, Any]] = []
     with tqdm(total=args.episodes, desc="eval blocks", unit="ep") as bar:
 

@@ -62,6 +62,12 @@ def add_task_arguments(
     parser.add_argument("--init-noise-scale", type=float, default=1.0, help="widens the initial pose noise")
 
 
+def task_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The `add_task_arguments` values as `CornRowTurnEnvConfig` fields (``random`` kept as it is)."""
+    names = ("preset", "direction", "rows_to_skip", "initial_condition", "init_noise_scale")
+    return {name: getattr(args, name) for name in names}
+
+
 def add_image_arguments(parser: argparse.ArgumentParser) -> None:
     """``--image-height`` and ``--image-width``, defaulting to `constants.IMAGE_SIZE`."""
     height, width = IMAGE_SIZE

@@ -1,9 +1,9 @@
 """Publish CornRowTurn-v0 on LeRobot's EnvHub, for ``make_env("ORG/REPO", trust_remote_code=True)``.
 
-Writes the entry (``env.py``, ``settings.json`` with the env settings below, ``requirements.txt``,
-``README.md``) and uploads it to the model repo ``--repo-id`` on ``HF_ENDPOINT`` (default huggingface.co;
-token from ``HF_TOKEN`` or the stored login, never printed). ``--out`` keeps a copy of the files;
-``--no-upload`` only writes them.
+Writes the entry (``env.py`` holding the env settings below, ``requirements.txt``, ``README.md``) and
+uploads it to the model repo ``--repo-id`` on ``HF_ENDPOINT`` (default huggingface.co; token from
+``HF_TOKEN`` or the stored login, never printed). ``--out`` keeps a copy of the files; ``--no-upload``
+only writes them.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.cli.options import add_image_arguments, add_task_arguments, names
+from lerobot_rowturn.cli.options import add_image_arguments, add_task_arguments, names, task_settings
 from lerobot_rowturn.constants import MAX_EPISODE_STEPS
 
 
@@ -36,11 +36,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.no_upload and args.out is None:
         raise ValueError("--no-upload writes the entry to --out: name a folder")
     settings = entry_settings(
-        preset=args.preset,
-        direction=args.direction,
-        rows_to_skip=args.rows_to_skip,
-        initial_condition=args.initial_condition,
-        init_noise_scale=args.init_noise_scale,
+        **task_settings(args),
         episode_length=args.episode_length,
         image_height=args.image_height,
         image_width=args.image_width,
