@@ -16,15 +16,22 @@ MAX_EPISODE_STEPS = 300
 RANDOM = "random"
 """The value of a direction or initial condition that draws one per episode (``both``: an older alias)."""
 RANDOM_ALIASES = (RANDOM, "both")
+LIDAR_FOV_DEG = 270
+"""The 2-D lidar's field of view (degrees), centred on the robot's forward axis."""
+LIDAR_SECTORS = 18
+"""Equal sectors of the lidar scan, right to left, each giving its nearest return to the state."""
+LIDAR_RANGE = 10.0
+"""The lidar's largest range (m, the UST-10LX's): a sector without a return reads this."""
 STATE_FEATURES: dict[str, tuple[str, ...]] = {
     "velocity": ("v", "omega"),
     "heading": ("heading",),
     "displacement": ("dx", "dy"),
+    "lidar": tuple(f"lidar{i}" for i in range(LIDAR_SECTORS)),
     "goal": ("turn_sign", "rows_to_skip"),
 }
 """What a robot's state (the env's ``agent_pos``, a dataset's ``observation.state``) can hold, in this
 order, and the names of its entries: measured ``[v, omega]``, IMU heading relative to the start row,
-odometry displacement in the start row's frame, the task (`sim.env.PAPER_STATE` says how the env measures
-them, `data.bags` how a real robot's logs give them)."""
+odometry displacement in the start row's frame, the 2-D lidar's nearest return per sector, the task
+(`sim.env.PAPER_STATE` says how the env measures them, `data.bags` how a real robot's logs give them)."""
 SEGMENTS = {"normal": 0, "perturbation": 1, "crash": 2, "recovery": 3}
 """Per-step label of what a controller was doing (a `Decision`'s ``segment``), stored as its code."""

@@ -24,6 +24,7 @@ pytest.importorskip("rosbags")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from lerobot_rowturn.cli import main  # noqa: E402
+from lerobot_rowturn.constants import LIDAR_RANGE, LIDAR_SECTORS  # noqa: E402
 from lerobot_rowturn.data.bags import BagError, BagMapping, import_bags  # noqa: E402
 from lerobot_rowturn.data.episodes import UNKNOWN_FIELDS, UNKNOWN_INT, list_episodes, read_episode  # noqa: E402
 
@@ -43,6 +44,8 @@ TOPICS = {
     "imu": "/imu",
 }
 MARKER = "/record"
+LIDAR, LIDAR_HZ, LIDAR_BEAMS = "/scan", 40, 1080
+"""A UST-10LX-like scan: 0.25 deg beams over 270 deg (half a beam off the sector edges), 40 Hz."""
 
 
 def _mapping(**changes) -> BagMapping:
@@ -130,11 +133,13 @@ def write_bag(
     late: tuple[str, int] = ("/cam/left", 10),
     skip: tuple[str, ...] = (),
     command_type: str | None = None,
+    lidar: bool = False,
     seed: int = 0,
 ) -> Log:
     """A bag of ``duration`` s: three cameras, the command, odometry, IMU and the episode marker.
     ``camera_gap`` (s, s): the front camera sends nothing then; ``late``: one message received 0.4 s
-    after its stamp; ``command_type``: write the command topic as another type."""
+    after its stamp; ``command_type``: write the command topic as another type; ``lidar``: also a
+    ``LaserScan`` topic whose ranges grow with the message index (with invalid beams among them)."""
     rng = np.random.default_rng(seed)
     log, messages = Log(), []
 
@@ -206,6 +211,30 @@ def write_bag(
         return msg, "sensor_msgs/msg/Imu", yaw
 
     emit(TOPICS["imu"], IMU_HZ, imu)
+
+    def scan(i, stamp):
+        angles = np.deg2rad(np.linspace(-135 + 0.125, 135 - 0.125, LIDAR_BEAMS))
+        ranges = 0.5 + 0.02 * i + 0.3 * np.abs(np.sin(3 * angles)) + 0.001 * np.arange(LIDAR_BEAMS)
+        ranges[::7] = np.inf  # no return
+        ranges[3::11] = 0.01  # below range_min
+        ranges[np.abs(angles) < np.deg2rad(20)] = 30.0  # beyond range_max: nothing ahead
+        msg = TS.types["sensor_msgs/msg/LaserScan"](
+            header=_header(stamp),
+            angle_min=float(angles[0]),
+            angle_max=float(angles[-1]),
+            angle_increment=float(angles[1] - angles[0]),
+            time_increment=0.0,
+            scan_time=1 / LIDAR_HZ,
+            range_min=0.02,
+            range_max=25.0,
+            ranges=ranges.astype(np.float32),
+            intensities=np.zeros(0, np.float32),
+        )
+        valid = np.isfinite(ranges) & (ranges >= 0.02) & (ranges <= 25.0)
+        return msg, "sensor_msgs/msg/LaserScan", (angles, ranges.astype(np.float32), valid)
+
+    if lidar:
+        emit(LIDAR, LIDAR_HZ, scan)
     for t, on in markers:
         receipt = T0 + int(t * 1e9)
         log.add(MARKER, receipt, receipt, on)
@@ -452,3 +481,29 @@ def test_cli_then_convert_with_simulated_episodes(tmp_path: Path, capsys) -> Non
     assert "2 episodes driven by a person on a real robot" in card
     assert "`info.pose`" in card and "no privileged label is claimed" in card
     shutil.rmtree(root)
+
+
+def test_a_laser_scan_becomes_the_simulated_lidars_sectors(tmp_path: Path) -> None:
+    bag = tmp_path / "scan.bag"
+    log = write_bag(bag, lidar=True)
+    features = ["velocity", "lidar"]
+    mapping = _mapping(topics__lidar=LIDAR, state__features=features)
+    import_bags([bag], mapping, tmp_path / "raw", progress=False)
+    ep = read_episode(list_episodes(tmp_path / "raw")[0])
+    exp = _expected(log, 0.4, 2.0)
+    assert ep.meta["state_names"] == ["v", "omega", *(f"lidar{i}" for i in range(LIDAR_SECTORS))]
+    assert ep.meta["topics"]["lidar"] == LIDAR and ep.num_frames == len(exp["ticks"])
+    stamps = np.asarray(log.stamps[LIDAR])
+    for k, tick in enumerate(exp["ticks"]):
+        angles, ranges, valid = log.values[LIDAR][int(np.argmin(np.abs(stamps - tick)))]
+        want = np.full(LIDAR_SECTORS, LIDAR_RANGE)  # by hand: each sector's nearest valid return
+        for sector in range(LIDAR_SECTORS):
+            lo, hi = np.deg2rad(-135 + 15 * sector), np.deg2rad(-120 + 15 * sector)
+            inside = valid & (angles >= lo) & (angles < hi)
+            if inside.any():
+                want[sector] = min(ranges[inside].min(), LIDAR_RANGE)
+        np.testing.assert_allclose(ep.steps["state"][k, 2:], want, rtol=1e-6)
+        assert want[LIDAR_SECTORS // 2] == LIDAR_RANGE  # ahead: only returns beyond range_max
+
+    with pytest.raises(ValueError, match="'lidar' needs the lidar topic"):
+        _mapping(state__features=features)

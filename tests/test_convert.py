@@ -477,12 +477,15 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
         proc = subprocess.Popen([*cmd, "--no-progress"], stdout=subprocess.DEVNULL, stderr=stderr)
     try:
         deadline = time.monotonic() + 180
-        while not list(tmp_path.glob(".ds.tmp-*/shard-*/meta/info.json")):  # the workers are writing
+        # Caught at work: a shard is being written and all helpers are up (forkserver, resource
+        # tracker, the two workers; the second worker may start a moment after the first writes).
+        while not (
+            list(tmp_path.glob(".ds.tmp-*/shard-*/meta/info.json"))
+            and len(helpers := _descendants(proc.pid)) >= 4
+        ):
             assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()[-3000:]
-            assert time.monotonic() < deadline
+            assert time.monotonic() < deadline, _cmdlines(sorted(_descendants(proc.pid)))
             time.sleep(0.02)
-        helpers = _descendants(proc.pid)  # forkserver, resource tracker, the two workers
-        assert len(helpers) >= 4, helpers
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()

@@ -6,7 +6,7 @@
   0.29 m wheelbase and a 0.27 m track (the MPC's "Lbase"). Each wheel has a velocity actuator limited to
   6 N m (the Gazebo plugin's torque); turning needs the wheels to scrub sideways, so the real yaw rate
   lags the commanded one. Cameras as on the paper's robot: front at (0.156, 0, 0.283), left and right at
-  (0.156, +-0.11, 0.283) facing +-90 degrees; the env sets their field of view.
+  (0.156, +-0.11, 0.283) facing +-90 degrees; the env sets their field of view. A 2-D lidar at (0.15, 0, 0.24).
 
   Collision classes: "wheel" spheres touch the ground (contype 1); "bumper" geoms (chassis and wheel
   discs) touch corn stalks (contype 2). Visual geoms are in group 0 and never collide.
@@ -40,6 +40,8 @@
     <body name="base" pos="0 0 0" childclass="terrasentia">
       <freejoint name="root"/>
       <site name="imu" pos="0 0 0.18"/>
+      <!-- 2-D lidar (Hokuyo UST-10LX) as in the paper's Gazebo URDF; its scan plane is the site's xy plane. -->
+      <site name="lidar" pos="0.15 0 0.24"/>
       <!-- Chassis: 10.6 kg box plus top cover, cameras 0.48 kg. -->
       <geom name="chassis" type="box" size="0.24 0.105 0.055" pos="0 0 0.175" mass="10.6" material="ts_body"/>
       <geom name="cover" type="box" size="0.2 0.09 0.02" pos="-0.02 0 0.245" mass="0.4" material="ts_dark"/>

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from lerobot_rowturn.constants import DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, RANDOM
+from lerobot_rowturn.constants import DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, RANDOM, STATE_FEATURES
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
 
@@ -81,8 +81,9 @@ def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
         "--state-features",
         type=names,
         default=("velocity",),
-        help="what the observation's state holds, comma-separated from velocity,heading,displacement,goal "
-        "(velocity alone is the paper's [v, omega]; see constants.STATE_FEATURES)",
+        help="what the observation's state holds, comma-separated from "
+        f"{','.join(STATE_FEATURES)} (velocity alone is the paper's [v, omega]; see "
+        "constants.STATE_FEATURES)",
     )
 
 

@@ -7,7 +7,7 @@ episode, false ends it) or by time ranges.
 
 Each episode is resampled onto control ticks at ``fps`` from the start of its window:
 
-- camera images, odometry and IMU: the message **nearest** in time to the tick; a tick with no such
+- camera images, odometry, IMU and lidar: the message **nearest** in time to the tick; a tick with no such
   message within ``max_gap_s`` on one of these topics is dropped (counted per topic; the raw
   ``timestamp`` keeps the gap, so the dataset's ``info.time`` shows it);
 - the command: the last one at or before the tick (**hold-last**, as the robot's base executes it);
@@ -15,7 +15,8 @@ Each episode is resampled onto control ticks at ``fps`` from the start of its wi
 
 Times are the messages' header stamps (``stamps = "header"``, ``Twist`` has none and uses its receipt
 time) or the bag's receipt times (``"receipt"``). A message received more than ``max_gap_s`` after its
-header stamp is counted late. Images are resized to ``image_size``.
+header stamp is counted late. Images are resized to ``image_size``; a ``sensor_msgs/LaserScan`` is
+reduced as the simulated lidar's (`lidar_sectors`).
 
 What a real robot does not know (its world pose, the field, the task phase, lane and contacts, the true
 velocity, success) is written as unknown (`episodes.UNKNOWN_FIELDS`), never invented.
@@ -37,7 +38,16 @@ from typing import Any
 import cv2
 import numpy as np
 
-from lerobot_rowturn.constants import CAMERAS, CONTROL_HZ, DIRECTIONS, IMAGE_SIZE, STATE_FEATURES
+from lerobot_rowturn.constants import (
+    CAMERAS,
+    CONTROL_HZ,
+    DIRECTIONS,
+    IMAGE_SIZE,
+    LIDAR_FOV_DEG,
+    LIDAR_RANGE,
+    LIDAR_SECTORS,
+    STATE_FEATURES,
+)
 from lerobot_rowturn.data.episodes import UNKNOWN_FIELDS, EpisodeWriter, unknown_value
 
 SOURCE = "teleop_real"
@@ -48,13 +58,14 @@ MESSAGE_TYPES = {
     "command": ("geometry_msgs/msg/Twist", "geometry_msgs/msg/TwistStamped"),
     "odometry": ("nav_msgs/msg/Odometry",),
     "imu": ("sensor_msgs/msg/Imu",),
+    "lidar": ("sensor_msgs/msg/LaserScan",),
     "marker": ("std_msgs/msg/Bool",),
 }
 """The message types each mapped topic may carry."""
 RAW_ENCODINGS = {"rgb8": (3, None), "bgr8": (3, cv2.COLOR_BGR2RGB), "mono8": (1, cv2.COLOR_GRAY2RGB)}
 """``sensor_msgs/Image`` encodings read: channels and the conversion to RGB."""
 STAMPS = ("header", "receipt")
-NEEDS = {"heading": "imu"}
+NEEDS = {"heading": "imu", "lidar": "lidar"}
 """State features that need an optional topic."""
 
 
@@ -80,6 +91,8 @@ class BagMapping:
     """``nav_msgs/Odometry``: its twist is the measured ``[v, omega]``, its pose the displacement."""
     imu: str | None = None
     """``sensor_msgs/Imu``, for the ``heading`` state feature."""
+    lidar: str | None = None
+    """``sensor_msgs/LaserScan`` of a 2-D lidar scanning counter-clockwise, 0 rad ahead, for ``lidar``."""
     marker: str | None = None
     """``std_msgs/Bool``: true starts an episode, false ends it."""
     ranges: tuple[tuple[float, float], ...] = ()
@@ -148,7 +161,7 @@ class BagMapping:
             command, odometry = topics.pop("command"), topics.pop("odometry")
         except KeyError as e:
             raise ValueError(f"mapping {source_file}: [topics] has no {e.args[0]!r}") from None
-        imu = topics.pop("imu", None)
+        imu, lidar = topics.pop("imu", None), topics.pop("lidar", None)
         if topics:
             raise ValueError(f"mapping {source_file}: unknown [topics] keys {sorted(topics)}")
         episodes, resample = doc.get("episodes", {}), doc.get("resample", {})
@@ -157,6 +170,7 @@ class BagMapping:
             command=command,
             odometry=odometry,
             imu=imu,
+            lidar=lidar,
             marker=episodes.get("marker"),
             ranges=tuple((float(a), float(b)) for a, b in episodes.get("ranges", ())),
             state_features=tuple(doc.get("state", {}).get("features", ("velocity",))),
@@ -171,7 +185,7 @@ class BagMapping:
         roles = {topic: ("camera", cam) for cam, topic in self.cameras.items()}
         roles[self.command] = ("command", "command")
         roles[self.odometry] = ("odometry", "odometry")
-        for key in ("imu", "marker"):
+        for key in ("imu", "lidar", "marker"):
             if (topic := getattr(self, key)) is not None:
                 roles[topic] = (key, key)
         return roles
@@ -234,6 +248,26 @@ def _image(msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str,
     return cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA) if rgb.shape[:2] != (h, w) else rgb
 
 
+def lidar_sectors(angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """A scan's nearest valid return (m) in each of the state's `LIDAR_SECTORS` equal sectors of
+    `LIDAR_FOV_DEG`, right to left, as the simulated lidar gives them: `LIDAR_RANGE` where a sector has
+    none, ranges capped at it; beams outside the field of view are ignored."""
+    half, width = np.deg2rad(LIDAR_FOV_DEG) / 2, np.deg2rad(LIDAR_FOV_DEG) / LIDAR_SECTORS
+    angles = np.angle(np.exp(1j * np.asarray(angles, np.float64)))  # wrapped to (-pi, pi]
+    sector = np.floor((angles + half) / width).astype(np.int64)
+    use = valid & (sector >= 0) & (sector < LIDAR_SECTORS)
+    out = np.full(LIDAR_SECTORS, LIDAR_RANGE)
+    np.minimum.at(out, sector[use], np.minimum(np.asarray(ranges, np.float64)[use], LIDAR_RANGE))
+    return out
+
+
+def _scan(msg: Any) -> np.ndarray:
+    ranges = np.asarray(msg.ranges, np.float64)
+    angles = msg.angle_min + msg.angle_increment * np.arange(len(ranges))
+    valid = np.isfinite(ranges) & (ranges >= msg.range_min) & (ranges <= msg.range_max)
+    return lidar_sectors(angles, ranges, valid)
+
+
 def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str, t: float) -> Any:
     if role == "camera":
         return _image(msg, msgtype, size, bag, topic, t)
@@ -251,6 +285,8 @@ def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, 
         )
     if role == "imu":
         return _yaw(msg.orientation)
+    if role == "lidar":
+        return _scan(msg)
     return bool(msg.data)
 
 
@@ -365,8 +401,10 @@ def _nearest(times: np.ndarray, ticks: np.ndarray, max_gap: float) -> tuple[np.n
     return pick, np.abs(times[pick] - ticks) <= max_gap
 
 
-def _state(names: Sequence[str], odo: np.ndarray, imu: np.ndarray | None, m: BagMapping) -> np.ndarray:
-    """The state at each kept tick from odometry rows (v, omega, x, y, yaw) and IMU yaws."""
+def _state(
+    names: Sequence[str], odo: np.ndarray, imu: np.ndarray | None, lidar: np.ndarray | None, m: BagMapping
+) -> np.ndarray:
+    """The state at each kept tick from odometry rows (v, omega, x, y, yaw), IMU yaws and lidar sectors."""
     columns = []
     for feature in STATE_FEATURES:
         if feature not in names:
@@ -379,6 +417,9 @@ def _state(names: Sequence[str], odo: np.ndarray, imu: np.ndarray | None, m: Bag
         elif feature == "displacement":
             d, c, s = odo[:, 2:4] - odo[0, 2:4], math.cos(odo[0, 4]), math.sin(odo[0, 4])
             columns += [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]
+        elif feature == "lidar":
+            assert lidar is not None
+            columns += list(lidar.T)
         else:  # goal
             n = len(odo)
             columns += [np.full(n, 1.0 if m.direction == "left" else -1.0), np.full(n, float(m.rows_to_skip))]
@@ -389,7 +430,7 @@ def _resample(bag: _Bag, window: tuple[int, int], report: ImportReport) -> dict[
     """One episode window as per-tick arrays: kept tick times (ns), images, command, state."""
     m, (start, stop) = bag.mapping, window
     gap = int(m.max_gap_s * 1e9)
-    topics = [*m.cameras.values(), m.odometry] + ([m.imu] if m.imu else [])
+    topics = [*m.cameras.values(), m.odometry] + [t for t in (m.imu, m.lidar) if t]
     streams = bag.read([*topics, m.command], max(bag.start, start - gap), stop + gap)
     for topic in topics + [m.command]:
         inside = [t for t in streams[topic].times if start <= t < stop]
@@ -421,13 +462,14 @@ def _resample(bag: _Bag, window: tuple[int, int], report: ImportReport) -> dict[
         )
     odo = np.asarray(streams[m.odometry].values, np.float64)[picks[m.odometry][keep]]
     imu = np.asarray(streams[m.imu].values, np.float64)[picks[m.imu][keep]] if m.imu else None
+    lidar = np.asarray(streams[m.lidar].values, np.float64)[picks[m.lidar][keep]] if m.lidar else None
     command = np.asarray(streams[m.command].values, np.float32)[order[held[keep]]]
     images = {cam: [streams[topic].values[i] for i in picks[topic][keep]] for cam, topic in m.cameras.items()}
     return {
         "ticks": ticks[keep],
         "images": images,
         "command": command,
-        "state": _state(m.state_features, odo, imu, m),
+        "state": _state(m.state_features, odo, imu, lidar, m),
     }
 
 
@@ -451,6 +493,7 @@ def _meta(bag: _Bag, window: tuple[int, int], names: list[str]) -> dict[str, Any
             "images": "nearest",
             "odometry": "nearest",
             "imu": "nearest",
+            "lidar": "nearest",
             "command": "hold-last",
             "max_gap_s": m.max_gap_s,
             "stamps": m.stamps,

@@ -20,6 +20,7 @@ from typing import Any
 
 import jinja2
 
+from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
 from lerobot_rowturn.data.episodes import UNKNOWN_INT
 from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR
 from lerobot_rowturn.datasets_cards import CARDS_DIR
@@ -57,7 +58,8 @@ def source_values(module: str, cls: str | None = None) -> dict[str, Any]:
 
 def state_docs() -> dict[str, tuple[str, str]]:
     """Unit and meaning of every ``observation.state`` entry (`constants.STATE_FEATURES`) the env records."""
-    env = source_values("lerobot_rowturn.sim.env")
+    env, lidar = source_values("lerobot_rowturn.sim.env"), source_values("lerobot_rowturn.sim.lidar")
+    width = LIDAR_FOV_DEG / LIDAR_SECTORS
     v_std, omega_std = source_values("lerobot_rowturn.sim.env", "CornRowTurnEnv")["odometry_noise"]
     return {
         "v": ("m/s", f"measured forward speed: wheel odometry, white noise of std {v_std} m/s"),
@@ -73,6 +75,15 @@ def state_docs() -> dict[str, tuple[str, str]]:
             f" with a per-episode scale error of std {100 * env['ODOMETRY_SCALE_ERROR']:g} %",
         ),
         "dy": ("m", "the same across the start row, positive to the left"),
+        **{
+            f"lidar{i}": (
+                "m",
+                f"2-D lidar: nearest return between {i * width - LIDAR_FOV_DEG / 2:g} and"
+                f" {(i + 1) * width - LIDAR_FOV_DEG / 2:g} deg (0 ahead, positive to the left), range noise"
+                f" of std {lidar['LIDAR_NOISE']} m, {LIDAR_RANGE:g} m without a return",
+            )
+            for i in range(LIDAR_SECTORS)
+        },
         "turn_sign": ("-", "the task: +1 turn left, -1 turn right"),
         "rows_to_skip": ("-", "the task: rows to skip"),
     }

@@ -21,6 +21,7 @@ from lerobot_rowturn.constants import (
     VIEW_ORDER,
 )
 from lerobot_rowturn.sim.field import Field, generate_field, make_field_config
+from lerobot_rowturn.sim.lidar import Lidar
 from lerobot_rowturn.sim.render import CameraRig
 from lerobot_rowturn.sim.robot import OMEGA_MAX, V_MAX, velocity_indices, wheel_speeds
 from lerobot_rowturn.sim.task import PHASE_NAMES, Phase, RowTurnRules, Task, valid_start_lanes
@@ -40,6 +41,7 @@ the true initial heading seen with `HEADING_INIT_NOISE`, then the measured yaw r
 per-episode gyro bias (`GYRO_BIAS`). ``displacement``: wheel-odometry position (m) since reset in the
 start row's frame (x along the rows, y to the left), integrated from the measured speed with a
 per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
+``lidar``: the 2-D lidar's nearest return (m) in each of its sectors, right to left (`sim.lidar`).
 ``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip."""
 HEADING_INIT_NOISE = np.deg2rad(1.0)
 GYRO_BIAS = 0.003
@@ -191,6 +193,8 @@ class CornRowTurnEnv(gym.Env):
         self.task: Task | None = None
         self.rules: RowTurnRules | None = None
         self._rig: CameraRig | None = None
+        self.lidar: Lidar | None = None
+        """The 2-D lidar, when the state holds it."""
         self._images: np.ndarray | None = None
         self.task_description = ""
 
@@ -221,6 +225,7 @@ class CornRowTurnEnv(gym.Env):
         )
         self.data = mujoco.MjData(self.world.model)
         self._v_index, self._omega_index = velocity_indices(self.world.model)
+        self.lidar = Lidar(self.world.model) if "lidar" in self.state_features else None
         self._randomise_appearance(self.world.model, rng)
         self._place_robot(*self._initial_pose(field, task, init, rng))
         self._substeps = max(1, round(self.control_dt / self.world.model.opt.timestep))
@@ -457,6 +462,8 @@ class CornRowTurnEnv(gym.Env):
             "displacement": self._odometry_xy,
             "goal": [1.0 if self.task.direction == "left" else -1.0, float(self.task.rows_to_skip)],
         }
+        if self.lidar is not None:
+            parts["lidar"] = self.lidar.sectors(self.world.model, self.data, rng)
         return {
             "pixels": {cam: images[i] for i, cam in enumerate(CAMERAS)},
             "agent_pos": np.concatenate([parts[f] for f in self.state_features]).astype(np.float32),
