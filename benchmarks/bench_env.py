@@ -1,4 +1,6 @@
-"""Env speed: steps/s with three cameras against a bare step-and-render loop, reset time, memory."""
+"""Env speed over a dozen fields: steps/s with three cameras (median and slowest field, with their corn's
+triangle counts), with the corn's level of detail and at full detail, against a bare step-and-render loop
+of each field's own model (its corn as the env last drew it); reset time; memory."""
 
 from __future__ import annotations
 
@@ -58,13 +60,41 @@ def bare_steps_per_s(env: CornRowTurnEnv) -> float:
     return rate
 
 
+FIELDS = 12
+"""Default-preset fields (seeds 0..11) the step rate is measured over: their corn differs several-fold."""
+
+
+def corn_triangles(env: CornRowTurnEnv) -> int:
+    """Triangles of the field's corn at full detail."""
+    detail = env.world.corn_detail
+    return int(env.world.model.mesh_facenum[env.world.model.geom_dataid[detail.geoms[:, 0]]].sum())
+
+
 def main() -> dict[str, float]:
-    env = CornRowTurnEnv()
+    env, full = CornRowTurnEnv(), CornRowTurnEnv(corn_lod=False)
     env.reset(seed=0)
-    env_rates, bare_rates = [], []
-    for seed in range(3):  # interleaved, so both see the same machine load
-        env_rates.append(env_steps_per_s(env, seed))
-        bare_rates.append(bare_steps_per_s(env))
+    fields = []
+    for seed in range(FIELDS):  # interleaved per field, so that all three see the same load
+        full_rate = env_steps_per_s(full, seed)
+        rate = env_steps_per_s(env, seed)
+        fields.append(
+            {
+                "seed": seed,
+                "triangles": corn_triangles(full),
+                "env": rate,
+                "full": full_rate,
+                "bare": bare_steps_per_s(env),
+            }
+        )
+    full.close()
+    env_rates = np.array([f["env"] for f in fields])
+    ratios = np.array([f["env"] / f["bare"] for f in fields])
+    slowest, median = fields[int(np.argmin(env_rates))], fields[int(np.argsort(env_rates)[FIELDS // 2])]
+    for f in fields:
+        print(
+            f"  field {f['seed']:2d}: {f['triangles']:6d} corn triangles,"
+            f" env {f['env']:6.1f} steps/s (full detail {f['full']:6.1f}), bare loop {f['bare']:6.1f}"
+        )
     resets = []
     for seed in range(20):
         t = time.perf_counter()
@@ -79,8 +109,15 @@ def main() -> dict[str, float]:
     env.close()
     result = {
         "env_steps_per_s": round(float(np.median(env_rates)), 1),
-        "bare_steps_per_s": round(float(np.median(bare_rates)), 1),
-        "env_over_bare": round(float(np.median(env_rates) / np.median(bare_rates)), 3),
+        "env_steps_per_s_slowest": round(float(env_rates.min()), 1),
+        "full_detail_steps_per_s": round(float(np.median([f["full"] for f in fields])), 1),
+        "full_detail_steps_per_s_slowest": round(float(min(f["full"] for f in fields)), 1),
+        "lod_over_full_detail": round(float(np.median([f["env"] / f["full"] for f in fields])), 3),
+        "triangles_median_field": median["triangles"],
+        "triangles_slowest_field": slowest["triangles"],
+        "bare_steps_per_s": round(float(np.median([f["bare"] for f in fields])), 1),
+        "env_over_bare": round(float(np.median(ratios)), 3),
+        "env_over_bare_min": round(float(ratios.min()), 3),
         "reset_s_median": round(float(np.median(resets)), 3),
         "reset_s_max": round(float(np.max(resets)), 3),
         "rss_mb_before_200_resets": round(rss0, 1),

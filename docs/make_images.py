@@ -1,5 +1,12 @@
-"""Writes the README's camera picture: the three camera views and a bird's-eye view, in three fields."""
+"""Writes the docs' pictures: ``camera_views`` (the README's: the three camera views and a bird's-eye view,
+in three fields) and ``corn_lod`` (full-detail corn against the distance level of detail, the same seeds
+and poses, with the pixel differences; prints the difference figures over a dozen fields).
 
+    python docs/make_images.py [camera_views] [corn_lod]
+"""
+
+import json
+import sys
 from pathlib import Path
 
 import cv2
@@ -11,7 +18,7 @@ from lerobot_rowturn.sim.env import CornRowTurnEnv
 OUT = Path(__file__).parent
 
 
-def main() -> None:
+def camera_views() -> None:
     rows = []
     for preset, seed, init in (("default", 3, "row_end"), ("default", 8, "in_row"), ("paper", 5, "row_end")):
         env = CornRowTurnEnv(
@@ -27,5 +34,59 @@ def main() -> None:
     cv2.imwrite(str(OUT / "camera_views.png"), cv2.cvtColor(np.concatenate(rows, axis=0), cv2.COLOR_RGB2BGR))
 
 
+def _views(obs: dict) -> np.ndarray:
+    return np.concatenate([obs["pixels"][c] for c in VIEW_ORDER], axis=1)
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    cv2.putText(img, text, (6, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (255, 255, 255), 1, cv2.LINE_AA)
+    return img
+
+
+def corn_lod(fields: int = 12, steps: int = 60) -> dict:
+    """Full-detail corn against `world.CornDetail`, on the same seeds and commands (the detail changes no
+    physics, so both envs drive the same path); camera noise off so that only the corn differs."""
+    envs = {lod: CornRowTurnEnv(camera_noise=False, corn_lod=lod) for lod in (False, True)}
+    diffs, rows = [], []
+    for seed in range(fields):
+        commands = np.column_stack([np.full(steps, 0.45), 0.6 * np.sin(np.arange(steps) / 12)])
+        frames = {}
+        for lod, env in envs.items():
+            obs, _ = env.reset(seed=seed, options={"initial_condition": "row_end" if seed % 2 else "in_row"})
+            frames[lod] = [_views(obs)]
+            for command in commands:
+                obs, *_ = env.step(command)
+                frames[lod].append(_views(obs))
+        full, lod = (np.stack(frames[k]).astype(np.int16) for k in (False, True))
+        diffs.append(np.abs(full - lod))
+        if seed < 3:
+            k = [0, steps // 2, steps][seed]
+            diff = np.clip(4 * diffs[-1][k], 0, 255).astype(np.uint8)
+            row = [
+                _label(full[k].astype(np.uint8), f"seed {seed}, step {k}: full detail"),
+                _label(lod[k].astype(np.uint8), "level of detail"),
+                _label(diff, "|difference| x 4"),
+            ]
+            rows.append(np.concatenate(row, axis=1))
+    for env in envs.values():
+        env.close()
+    d = np.stack(diffs)
+    mse = float(np.mean(d.astype(np.float64) ** 2))
+    figures = {
+        "fields": fields,
+        "frames": int(d.shape[0] * d.shape[1]),
+        "mean_abs_difference": round(float(d.mean()), 3),
+        "pixels_differing_by_more_than_8_pct": round(100 * float((d.max(-1) > 8).mean()), 3),
+        "pixels_differing_by_more_than_32_pct": round(100 * float((d.max(-1) > 32).mean()), 3),
+        "psnr_db": round(10 * np.log10(255**2 / mse), 1),
+    }
+    picture = np.concatenate(rows, axis=0)
+    picture = cv2.resize(picture, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(OUT / "corn_lod.png"), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
+    print(json.dumps(figures))
+    return figures
+
+
 if __name__ == "__main__":
-    main()
+    for name in sys.argv[1:] or ["camera_views", "corn_lod"]:
+        {"camera_views": camera_views, "corn_lod": corn_lod}[name]()

@@ -129,3 +129,36 @@ def test_add_mesh_geom_compiles():
     assert geom.contype == 0 and geom.conaffinity == 0 and geom.group == 1
     assert model.mesh_texcoordadr[0] >= 0
     np.testing.assert_allclose(model.mesh_texcoord[: len(row.texcoords)], row.texcoords, atol=1e-6)
+
+
+def test_coarse_level_is_the_full_mesh_with_fewer_leaf_vertices():
+    """Level 1 keeps the full mesh's leaf edges and every other part, from the same draws: only the
+    midrib and one leaf station go (16 -> 6 triangles a leaf)."""
+    rng = np.random.default_rng(2)
+    heights = (0.6, 1.2, 1.8, 2.4, 2.8)
+    traits = [corn.sample_traits(rng, v, h, 0.3) for v, h in zip(corn.VARIETIES, heights, strict=True)]
+    xy, yaw = np.arange(10.0).reshape(5, 2), np.linspace(0, 3, 5)
+    (full, full_pid), (coarse, coarse_pid) = corn.row_meshes(traits, xy, yaw, np.random.default_rng(5))
+    np.testing.assert_array_equal(
+        full.vertices, corn.row_mesh(traits, xy, yaw, np.random.default_rng(5)).vertices
+    )
+    assert corn.DETAIL_LEVELS == 2
+    leaves = sum(t.leaf_count for t in traits)
+    assert len(full.faces) - len(coarse.faces) == 10 * leaves
+    assert {tuple(v) for v in coarse.vertices} <= {tuple(v) for v in full.vertices}
+    for plant, t in enumerate(traits):  # each plant keeps its height (a young plant's top is a leaf's)
+        top = coarse.vertices[coarse_pid == plant, 2].max()
+        assert t.height - 0.03 < top <= full.vertices[full_pid == plant, 2].max() == pytest.approx(t.height)
+    assert coarse.faces.max() < len(coarse.vertices) and np.unique(coarse.faces).size == len(coarse.vertices)
+
+
+def test_sub_mesh_cuts_a_row_into_its_plants():
+    rng = np.random.default_rng(0)
+    traits = [corn.sample_traits(rng, VARIETY, h, 0.1) for h in (0.8, 1.5, 2.2, 2.6)]
+    xy = np.column_stack([np.arange(4.0), np.zeros(4)])
+    (mesh, pid), _ = corn.row_meshes(traits, xy, np.zeros(4), rng)
+    parts = [corn.sub_mesh(mesh, pid, np.array(p)) for p in ([0, 1], [2], [3])]
+    assert sum(len(p.faces) for p in parts) == len(mesh.faces)
+    assert sum(len(p.vertices) for p in parts) == len(mesh.vertices)
+    first = mesh.vertices[mesh.faces[pid[mesh.faces[:, 0]] == 2]]
+    np.testing.assert_array_equal(parts[1].vertices[parts[1].faces], first)

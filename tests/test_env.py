@@ -285,3 +285,30 @@ def test_complex_or_bool_actions_raise_and_change_nothing(env, action):
     with pytest.raises(ValueError, match="real numeric"):
         env.step(action)
     np.testing.assert_array_equal(env.data.qpos, qpos)
+
+
+def test_corn_level_of_detail_follows_the_robot_and_changes_no_physics():
+    from lerobot_rowturn.sim.world import DETAIL_DISTANCES
+
+    envs = [CornRowTurnEnv(camera_noise=False, corn_lod=lod) for lod in (False, True)]
+    frames = []
+    for env in envs:
+        obs, _ = env.reset(seed=4)
+        for _ in range(20):
+            obs, *_ = env.step([0.5, 0.4])
+        frames.append(np.stack(list(obs["pixels"].values())).astype(int))
+    full, lod = envs
+    np.testing.assert_array_equal(full.pose, lod.pose)  # drawing is all it changes
+    detail = lod.world.corn_detail
+    levels = detail.update(lod.world.model, lod.pose[:2])
+    b, (x, y) = detail.boxes, lod.pose[:2]
+    far = np.hypot(
+        np.maximum(np.maximum(b[:, 0] - x, x - b[:, 1]), 0),
+        np.maximum(np.maximum(b[:, 2] - y, y - b[:, 3]), 0),
+    )
+    np.testing.assert_array_equal(levels, far > DETAIL_DISTANCES[0])
+    assert 0 < levels.sum() < len(levels)
+    assert detail.triangles(lod.world.model) < full.world.corn_detail.triangles(full.world.model)
+    assert (np.abs(frames[0] - frames[1]).max(-1) > 8).mean() < 0.005  # few pixels change, none by much
+    for env in envs:
+        env.close()

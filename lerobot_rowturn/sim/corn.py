@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from lerobot_rowturn.sim.render import CORN_GROUP, UNUSED_DETAIL_GROUP
+
 
 @dataclass(frozen=True)
 class CornVariety:
@@ -110,6 +112,14 @@ _LEAF_FACES = np.array(
     [[0, 1, 3], [1, 4, 3], [1, 2, 4], [2, 5, 4], [3, 4, 6], [4, 7, 6], [4, 5, 7], [6, 7, 8]]
 )
 _LEAF_STATION = np.array([0, 0, 0, 1, 1, 1, 2, 2, 3])  # station of each leaf vertex
+# Leaves by detail level (`row_meshes`), from the same vertices: (kept vertices, faces into them). Level 1,
+# for plants seen from afar, drops the midrib and station 2: the blade is flat between the same edges and
+# tapers straight from its widest station to the tip, 3 tris a side.
+_LEAF_LODS = (
+    (np.arange(9), _LEAF_FACES),
+    (np.array([0, 2, 3, 5, 8]), np.array([[0, 1, 2], [1, 3, 2], [2, 3, 4]])),
+)
+DETAIL_LEVELS = len(_LEAF_LODS)
 _N_FINE = 24  # integration steps along a leaf's centreline
 _STALK_SIDES = 4
 _TASSEL_BRANCHES = 4
@@ -189,27 +199,45 @@ def _xyz(x: np.ndarray | float, y: np.ndarray | float, z: np.ndarray | float) ->
 
 
 class _Builder:
-    """Collects instanced parts (vertices, uv, plant index, template faces) and assembles one mesh."""
+    """Collects instanced parts (vertices, uv, plant index, template faces) and assembles one mesh per
+    detail level: a part added with ``lods`` has its own vertex subset and faces at each level."""
 
     def __init__(self, n_plants: int) -> None:
-        self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.parts: list[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = [
+            [] for _ in range(DETAIL_LEVELS)
+        ]
         self.zmax = np.zeros(n_plants)
 
-    def add(self, verts: np.ndarray, uv: np.ndarray, pid: np.ndarray, faces: np.ndarray, both: bool) -> None:
+    def add(
+        self,
+        verts: np.ndarray,
+        uv: np.ndarray,
+        pid: np.ndarray,
+        faces: np.ndarray,
+        both: bool,
+        lods: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    ) -> None:
         """Add instances: verts (N, k, 3), uv broadcastable to (N, k, 2), pid (N,), faces (f, 3) into k.
 
         `both` adds a back side (reversed winding, own vertices so that the computed normals face out).
+        `lods`: (kept vertices, faces into them) per detail level; without it every level gets the part.
         """
         np.maximum.at(self.zmax, pid, verts[..., 2].max(1))
         uv = np.broadcast_to(uv, (*verts.shape[:2], 2))
-        self.parts.append((verts, uv, pid, faces))
-        if both:
-            self.parts.append((verts, uv, pid, faces[:, ::-1]))
+        for level, parts in enumerate(self.parts):
+            keep, f = lods[level] if lods is not None else (slice(None), faces)
+            parts.append((verts[:, keep], uv[:, keep], pid, f))
+            if both:
+                parts.append((verts[:, keep], uv[:, keep], pid, f[:, ::-1]))
 
-    def mesh(self, heights: np.ndarray) -> tuple[MeshData, np.ndarray]:
-        """The assembled mesh, each plant's z scaled so its top is at `heights`, and each vertex's plant."""
+    def meshes(self, heights: np.ndarray) -> list[tuple[MeshData, np.ndarray]]:
+        """Each level's mesh and each of its vertices' plant, every plant's z scaled so that its top (at
+        full detail) is at `heights`: coarser levels share the full mesh's vertices."""
+        return [self._mesh(parts, heights) for parts in self.parts]
+
+    def _mesh(self, parts: list, heights: np.ndarray) -> tuple[MeshData, np.ndarray]:
         verts, uvs, pids, faces, base = [], [], [], [], 0
-        for v, uv, pid, f in self.parts:
+        for v, uv, pid, f in parts:
             n, k = v.shape[:2]
             verts.append(v.reshape(-1, 3))
             uvs.append(uv.reshape(-1, 2))
@@ -261,8 +289,9 @@ class _PlantArrays:
         return cls(h, r0, ll, wid, droop, angle, tint, cnt, tas, z_top)
 
 
-def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> tuple[MeshData, np.ndarray]:
-    """All plants at the origin as one mesh (vectorised over plants), and each vertex's plant index."""
+def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> list[tuple[MeshData, np.ndarray]]:
+    """All plants at the origin as one mesh per detail level (vectorised over plants), with each vertex's
+    plant index."""
     p = _PlantArrays.of(traits)
     out = _Builder(len(traits))
     _add_stalks(out, p, rng)
@@ -281,7 +310,7 @@ def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> tuple[Me
             z0,
             first[tp] + np.round(0.45 * (p.leaf_count[tp] - 1)).astype(np.int64),
         )
-    return out.mesh(p.h)
+    return out.meshes(p.h)
 
 
 def _add_stalks(out: _Builder, p: _PlantArrays, rng: np.random.Generator) -> None:
@@ -349,7 +378,7 @@ def _add_leaves(
     senesce = np.where(tas[pl], 0.35 * np.clip(1 - i / 3, 0, 1), 0.0)
     row = _LEAF_BASE + (_LEAF_TIP - _LEAF_BASE) * _LEAF_S
     uv = _uv((p.tint[pl] + senesce + rng.normal(0, 0.04, n))[:, None], row[_LEAF_STATION])
-    out.add(leaves, uv, pl, _LEAF_FACES, both=True)
+    out.add(leaves, uv, pl, _LEAF_FACES, both=True, lods=_LEAF_LODS)
     return phi, z0, first
 
 
@@ -423,7 +452,7 @@ def plant_mesh(traits: PlantTraits, rng: np.random.Generator) -> MeshData:
     Leaves alternate ~180 deg (with jitter) up the stalk; 16 triangles per leaf (both windings), 16 for the
     stalk, and on tasselled plants 27 for the tassel and 8 for the ear.
     """
-    return _plants([traits], rng)[0]
+    return _plants([traits], rng)[0][0]
 
 
 def row_mesh(
@@ -433,8 +462,26 @@ def row_mesh(
 
     The same shapes as `merge_meshes` over `plant_mesh` calls (not the same random draws), ~20x faster.
     """
-    mesh, pid = _plants(traits, rng)
-    return MeshData(_place(mesh.vertices, pid, positions, yaws), mesh.faces, mesh.texcoords)
+    return row_meshes(traits, positions, yaws, rng)[0][0]
+
+
+def row_meshes(
+    traits: Sequence[PlantTraits], positions: np.ndarray, yaws: np.ndarray, rng: np.random.Generator
+) -> list[tuple[MeshData, np.ndarray]]:
+    """`row_mesh` at every detail level from the same draws, each with its vertices' plant index: level 0
+    is the full mesh; level 1 has coarser leaves (`_LEAF_LODS`) for plants seen from afar."""
+    return [
+        (MeshData(_place(mesh.vertices, pid, positions, yaws), mesh.faces, mesh.texcoords), pid)
+        for mesh, pid in _plants(traits, rng)
+    ]
+
+
+def sub_mesh(mesh: MeshData, pid: np.ndarray, plants: np.ndarray) -> MeshData:
+    """The part of ``mesh`` that belongs to ``plants`` (vertex plant indices ``pid``), re-indexed."""
+    keep = np.isin(pid, plants)
+    index = np.cumsum(keep) - 1
+    faces = mesh.faces[keep[mesh.faces[:, 0]]]
+    return MeshData(mesh.vertices[keep], index[faces].astype(np.int32), mesh.texcoords[keep])
 
 
 def merge_meshes(meshes: Sequence[MeshData], positions: np.ndarray, yaws: np.ndarray) -> MeshData:
@@ -466,8 +513,9 @@ def add_corn_assets(spec: mujoco.MjSpec, name: str = "corn") -> str:
     return name
 
 
-def add_mesh_geom(spec: mujoco.MjSpec, name: str, mesh: MeshData, material: str) -> None:
-    """Add `mesh` as a visual-only (no collision, group 1) world-body mesh geom named `name`."""
+def add_mesh_geom(spec: mujoco.MjSpec, name: str, mesh: MeshData, material: str, drawn: bool = True) -> None:
+    """Add `mesh` as a visual-only (no collision) world-body mesh geom named `name`, in the corn's geom
+    group if `drawn`, else in the group of unused detail levels."""
     # A binary .msh asset (int32 counts, float32 vertices / texcoords, int32 faces) loads ~20x faster than
     # filling uservert/userface/usertexcoord from Python; the compiler's mesh cache keys on its content.
     header = np.array([len(mesh.vertices), 0, len(mesh.texcoords), len(mesh.faces)], np.int32)
@@ -493,5 +541,5 @@ def add_mesh_geom(spec: mujoco.MjSpec, name: str, mesh: MeshData, material: str)
         material=material,
         contype=0,
         conaffinity=0,
-        group=1,
+        group=CORN_GROUP if drawn else UNUSED_DETAIL_GROUP,
     )

@@ -123,7 +123,8 @@ class CornRowTurnEnv(gym.Env):
     ``direction``, ``rows_to_skip``, ``start_lane`` (None: any valid lane) and ``initial_condition``
     (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
     widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
-    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``.
+    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``; ``corn_lod`` (draw
+    distant corn with coarser leaves, `world.CornDetail`; False: full detail everywhere).
     ``reset(options=...)`` accepts ``direction``, ``rows_to_skip``, ``start_lane`` and
     ``initial_condition`` for that episode.
     """
@@ -148,6 +149,7 @@ class CornRowTurnEnv(gym.Env):
         state_features: Sequence[str] = PAPER_STATE,
         render_mode: str | None = None,
         render_birdseye: bool = True,
+        corn_lod: bool = True,
         **field_params: Any,
     ) -> None:
         self.field_config = make_field_config(preset, **field_params)
@@ -174,6 +176,7 @@ class CornRowTurnEnv(gym.Env):
         self.camera_noise = camera_noise
         self.odometry_noise = np.asarray(odometry_noise, dtype=np.float64)
         self.render_birdseye = render_birdseye
+        self.corn_lod = corn_lod
         self.state_features = _state_features(state_features)
         self.state_names = state_names(self.state_features)
         self.metadata = {**self.metadata, "render_fps": control_hz}
@@ -448,6 +451,8 @@ class CornRowTurnEnv(gym.Env):
         return bool(len(touching))
 
     def _observation(self) -> dict[str, Any]:
+        if self.corn_lod:
+            self.world.corn_detail.update(self.world.model, self.data.qpos[:2])
         images = self._camera_rig().render(self.world.model, self.data)
         self._images = images
         rng = self.np_random

@@ -15,10 +15,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
-HIDDEN_GROUPS = (3,)
-"""Geom groups never drawn: colliders."""
 CORN_GROUP = 1
 """Geom group of the corn meshes, hidden from above so the robot under the canopy stays visible."""
+UNUSED_DETAIL_GROUP = 4
+"""Geom group of the corn meshes at the detail levels not drawn now (`world.CornDetail`)."""
+HIDDEN_GROUPS = (3, UNUSED_DETAIL_GROUP)
+"""Geom groups never drawn: colliders, unused detail levels."""
 
 
 def _gl_context(width: int, height: int):
