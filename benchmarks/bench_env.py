@@ -1,6 +1,6 @@
 """Env speed over a dozen fields: steps/s with three cameras (median and slowest field, with their corn's
-triangle counts), with the corn's level of detail and at full detail, against a bare step-and-render loop
-of each field's own model (its corn as the env last drew it); reset time; memory."""
+triangle counts) against a bare step-and-render loop of each field's own model, and with the corn's level
+of detail at `LOD_DISTANCE`; reset time; memory."""
 
 from __future__ import annotations
 
@@ -62,38 +62,44 @@ def bare_steps_per_s(env: CornRowTurnEnv) -> float:
 
 FIELDS = 12
 """Default-preset fields (seeds 0..11) the step rate is measured over: their corn differs several-fold."""
+LOD_DISTANCE = 2.0
+"""The corn level of detail measured beside full detail (`CornRowTurnEnv` ``corn_lod_distance``)."""
+LARGE_IMAGE, LARGE_FIELDS = (240, 320), 3
+"""The paper's camera size, measured on the first fields only."""
 
 
 def corn_triangles(env: CornRowTurnEnv) -> int:
-    """Triangles of the field's corn at full detail."""
-    detail = env.world.corn_detail
-    return int(env.world.model.mesh_facenum[env.world.model.geom_dataid[detail.geoms[:, 0]]].sum())
+    """Triangles of the field's corn (the robot has none), at full detail."""
+    return int(env.world.model.mesh_facenum.sum())
 
 
 def main() -> dict[str, float]:
-    env, full = CornRowTurnEnv(), CornRowTurnEnv(corn_lod=False)
+    env, lod = CornRowTurnEnv(), CornRowTurnEnv(corn_lod_distance=LOD_DISTANCE)
     env.reset(seed=0)
     fields = []
     for seed in range(FIELDS):  # interleaved per field, so that all three see the same load
-        full_rate = env_steps_per_s(full, seed)
         rate = env_steps_per_s(env, seed)
         fields.append(
             {
                 "seed": seed,
-                "triangles": corn_triangles(full),
+                "triangles": corn_triangles(env),
                 "env": rate,
-                "full": full_rate,
                 "bare": bare_steps_per_s(env),
+                "lod": env_steps_per_s(lod, seed),
             }
         )
-    full.close()
+    lod.close()
+    large = CornRowTurnEnv(image_height=LARGE_IMAGE[0], image_width=LARGE_IMAGE[1])
+    large_rates = [env_steps_per_s(large, seed) for seed in range(LARGE_FIELDS)]
+    large.close()
     env_rates = np.array([f["env"] for f in fields])
     ratios = np.array([f["env"] / f["bare"] for f in fields])
     slowest, median = fields[int(np.argmin(env_rates))], fields[int(np.argsort(env_rates)[FIELDS // 2])]
     for f in fields:
         print(
             f"  field {f['seed']:2d}: {f['triangles']:6d} corn triangles,"
-            f" env {f['env']:6.1f} steps/s (full detail {f['full']:6.1f}), bare loop {f['bare']:6.1f}"
+            f" env {f['env']:6.1f} steps/s, bare loop {f['bare']:6.1f},"
+            f" level of detail at {LOD_DISTANCE:g} m {f['lod']:6.1f}"
         )
     resets = []
     for seed in range(20):
@@ -110,9 +116,11 @@ def main() -> dict[str, float]:
     result = {
         "env_steps_per_s": round(float(np.median(env_rates)), 1),
         "env_steps_per_s_slowest": round(float(env_rates.min()), 1),
-        "full_detail_steps_per_s": round(float(np.median([f["full"] for f in fields])), 1),
-        "full_detail_steps_per_s_slowest": round(float(min(f["full"] for f in fields)), 1),
-        "lod_over_full_detail": round(float(np.median([f["env"] / f["full"] for f in fields])), 3),
+        "lod_steps_per_s": round(float(np.median([f["lod"] for f in fields])), 1),
+        "lod_steps_per_s_slowest": round(float(min(f["lod"] for f in fields)), 1),
+        "env_steps_per_s_first_fields": round(float(np.median(env_rates[:LARGE_FIELDS])), 1),
+        "env_steps_per_s_240x320_first_fields": round(float(np.median(large_rates)), 1),
+        "lod_over_full_detail": round(float(np.median([f["lod"] / f["env"] for f in fields])), 3),
         "triangles_median_field": median["triangles"],
         "triangles_slowest_field": slowest["triangles"],
         "bare_steps_per_s": round(float(np.median([f["bare"] for f in fields])), 1),

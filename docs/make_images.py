@@ -43,47 +43,62 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return img
 
 
-def corn_lod(fields: int = 12, steps: int = 60) -> dict:
-    """Full-detail corn against `world.CornDetail`, on the same seeds and commands (the detail changes no
-    physics, so both envs drive the same path); camera noise off so that only the corn differs."""
-    envs = {lod: CornRowTurnEnv(camera_noise=False, corn_lod=lod) for lod in (False, True)}
-    diffs, rows = [], []
+def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 12, steps: int = 60) -> dict:
+    """Full-detail corn against `world.CornDetail` at each of ``distances``, on the same seeds and commands
+    (the detail changes no physics, so all envs drive the same path); camera noise off so that only the
+    corn differs. The picture shows the first three fields at the third distance."""
+    full = CornRowTurnEnv(camera_noise=False)
+    lods = {d: CornRowTurnEnv(camera_noise=False, corn_lod_distance=d) for d in distances}
+    diffs: dict[float, list[np.ndarray]] = {d: [] for d in distances}
+    triangles: dict[float, list[float]] = {d: [] for d in distances}
+    rows = []
     for seed in range(fields):
         commands = np.column_stack([np.full(steps, 0.45), 0.6 * np.sin(np.arange(steps) / 12)])
-        frames = {}
-        for lod, env in envs.items():
-            obs, _ = env.reset(seed=seed, options={"initial_condition": "row_end" if seed % 2 else "in_row"})
-            frames[lod] = [_views(obs)]
+        options = {"initial_condition": "row_end" if seed % 2 else "in_row"}
+
+        def drive(env: CornRowTurnEnv, seed=seed, options=options, commands=commands) -> tuple:
+            obs, _ = env.reset(seed=seed, options=options)
+            frames, drawn = [_views(obs)], []
             for command in commands:
                 obs, *_ = env.step(command)
-                frames[lod].append(_views(obs))
-        full, lod = (np.stack(frames[k]).astype(np.int16) for k in (False, True))
-        diffs.append(np.abs(full - lod))
-        if seed < 3:
-            k = [0, steps // 2, steps][seed]
-            diff = np.clip(4 * diffs[-1][k], 0, 255).astype(np.uint8)
-            row = [
-                _label(full[k].astype(np.uint8), f"seed {seed}, step {k}: full detail"),
-                _label(lod[k].astype(np.uint8), "level of detail"),
-                _label(diff, "|difference| x 4"),
-            ]
-            rows.append(np.concatenate(row, axis=1))
-    for env in envs.values():
+                frames.append(_views(obs))
+                detail = env.world.corn_detail
+                drawn.append(
+                    detail.triangles(env.world.model) if detail else env.world.model.mesh_facenum.sum()
+                )
+            return np.stack(frames).astype(np.int16), float(np.mean(drawn))
+
+        reference, all_triangles = drive(full)
+        for d, env in lods.items():
+            frames, drawn = drive(env)
+            diffs[d].append(np.abs(frames - reference))
+            triangles[d].append(drawn / all_triangles)
+            if d == distances[2] and seed < 3:
+                k = [0, steps // 2, steps][seed]
+                diff = np.clip(4 * diffs[d][-1][k], 0, 255).astype(np.uint8)
+                row = [
+                    _label(reference[k].astype(np.uint8), f"seed {seed}, step {k}: full detail"),
+                    _label(frames[k].astype(np.uint8), f"level of detail beyond {d:g} m"),
+                    _label(diff, "|difference| x 4"),
+                ]
+                rows.append(np.concatenate(row, axis=1))
+    for env in (full, *lods.values()):
         env.close()
-    d = np.stack(diffs)
-    mse = float(np.mean(d.astype(np.float64) ** 2))
-    figures = {
-        "fields": fields,
-        "frames": int(d.shape[0] * d.shape[1]),
-        "mean_abs_difference": round(float(d.mean()), 3),
-        "pixels_differing_by_more_than_8_pct": round(100 * float((d.max(-1) > 8).mean()), 3),
-        "pixels_differing_by_more_than_32_pct": round(100 * float((d.max(-1) > 32).mean()), 3),
-        "psnr_db": round(10 * np.log10(255**2 / mse), 1),
-    }
+    figures = {}
+    for d in distances:
+        diff = np.stack(diffs[d])
+        mse = float(np.mean(diff.astype(np.float64) ** 2))
+        figures[f"{d:g} m"] = {
+            "triangles_drawn_share": round(float(np.mean(triangles[d])), 3),
+            "mean_abs_difference": round(float(diff.mean()), 3),
+            "pixels_differing_by_more_than_8_pct": round(100 * float((diff.max(-1) > 8).mean()), 3),
+            "pixels_differing_by_more_than_32_pct": round(100 * float((diff.max(-1) > 32).mean()), 3),
+            "psnr_db": round(10 * np.log10(255**2 / mse), 1),
+        }
     picture = np.concatenate(rows, axis=0)
     picture = cv2.resize(picture, None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
     cv2.imwrite(str(OUT / "corn_lod.png"), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
-    print(json.dumps(figures))
+    print(json.dumps({"fields": fields, "frames_per_field": steps + 1, **figures}))
     return figures
 
 

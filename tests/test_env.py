@@ -288,9 +288,7 @@ def test_complex_or_bool_actions_raise_and_change_nothing(env, action):
 
 
 def test_corn_level_of_detail_follows_the_robot_and_changes_no_physics():
-    from lerobot_rowturn.sim.world import DETAIL_DISTANCES
-
-    envs = [CornRowTurnEnv(camera_noise=False, corn_lod=lod) for lod in (False, True)]
+    envs = [CornRowTurnEnv(camera_noise=False, corn_lod_distance=d) for d in (None, 2.0)]
     frames = []
     for env in envs:
         obs, _ = env.reset(seed=4)
@@ -299,16 +297,17 @@ def test_corn_level_of_detail_follows_the_robot_and_changes_no_physics():
         frames.append(np.stack(list(obs["pixels"].values())).astype(int))
     full, lod = envs
     np.testing.assert_array_equal(full.pose, lod.pose)  # drawing is all it changes
+    assert full.world.corn_detail is None
     detail = lod.world.corn_detail
     levels = detail.update(lod.world.model, lod.pose[:2])
-    b, (x, y) = detail.boxes, lod.pose[:2]
-    far = np.hypot(
-        np.maximum(np.maximum(b[:, 0] - x, x - b[:, 1]), 0),
-        np.maximum(np.maximum(b[:, 2] - y, y - b[:, 3]), 0),
-    )
-    np.testing.assert_array_equal(levels, far > DETAIL_DISTANCES[0])
+    (x, y), b = lod.pose[:2], detail.boxes
+    dx = np.maximum(np.maximum(b[:, 0] - x, x - b[:, 1]), 0)
+    dy = np.maximum(np.maximum(b[:, 2] - y, y - b[:, 3]), 0)
+    np.testing.assert_array_equal(levels, np.hypot(dx, dy) > 2.0)
     assert 0 < levels.sum() < len(levels)
-    assert detail.triangles(lod.world.model) < full.world.corn_detail.triangles(full.world.model)
-    assert (np.abs(frames[0] - frames[1]).max(-1) > 8).mean() < 0.005  # few pixels change, none by much
+    assert detail.triangles(lod.world.model) < full.world.model.mesh_facenum.sum()
+    assert (np.abs(frames[0] - frames[1]).max(-1) > 8).mean() < 0.05  # a few leaves, far away
     for env in envs:
         env.close()
+    with pytest.raises(ValueError, match="corn_lod_distance"):
+        CornRowTurnEnv(corn_lod_distance=0.0)

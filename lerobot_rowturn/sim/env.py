@@ -123,8 +123,9 @@ class CornRowTurnEnv(gym.Env):
     ``direction``, ``rows_to_skip``, ``start_lane`` (None: any valid lane) and ``initial_condition``
     (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
     widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
-    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``; ``corn_lod`` (draw
-    distant corn with coarser leaves, `world.CornDetail`; False: full detail everywhere).
+    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``; ``corn_lod_distance``
+    (m: draw the corn farther than this from the robot with coarser leaves, `world.CornDetail`; None, the
+    default: full detail everywhere).
     ``reset(options=...)`` accepts ``direction``, ``rows_to_skip``, ``start_lane`` and
     ``initial_condition`` for that episode.
     """
@@ -149,7 +150,7 @@ class CornRowTurnEnv(gym.Env):
         state_features: Sequence[str] = PAPER_STATE,
         render_mode: str | None = None,
         render_birdseye: bool = True,
-        corn_lod: bool = True,
+        corn_lod_distance: float | None = None,
         **field_params: Any,
     ) -> None:
         self.field_config = make_field_config(preset, **field_params)
@@ -176,7 +177,9 @@ class CornRowTurnEnv(gym.Env):
         self.camera_noise = camera_noise
         self.odometry_noise = np.asarray(odometry_noise, dtype=np.float64)
         self.render_birdseye = render_birdseye
-        self.corn_lod = corn_lod
+        if corn_lod_distance is not None and not corn_lod_distance > 0:
+            raise ValueError(f"corn_lod_distance must be > 0 (m) or None, got {corn_lod_distance}")
+        self.corn_lod_distance = corn_lod_distance
         self.state_features = _state_features(state_features)
         self.state_names = state_names(self.state_features)
         self.metadata = {**self.metadata, "render_fps": control_hz}
@@ -225,6 +228,7 @@ class CornRowTurnEnv(gym.Env):
             image_size=self.image_size,
             camera_hfov_deg=self.camera_hfov_deg,
             birdseye_size=2 * self.image_size[0],
+            lod_distance=self.corn_lod_distance,
         )
         self.data = mujoco.MjData(self.world.model)
         self._v_index, self._omega_index = velocity_indices(self.world.model)
@@ -451,7 +455,7 @@ class CornRowTurnEnv(gym.Env):
         return bool(len(touching))
 
     def _observation(self) -> dict[str, Any]:
-        if self.corn_lod:
+        if self.world.corn_detail is not None:
             self.world.corn_detail.update(self.world.model, self.data.qpos[:2])
         images = self._camera_rig().render(self.world.model, self.data)
         self._images = images

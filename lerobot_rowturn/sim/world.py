@@ -1,11 +1,11 @@
 """Builds the MuJoCo world for one generated field: scene + robot MJCF, ground, corn meshes, stalk colliders.
 
-Rendering on a CPU is bound by draw calls and triangles, so each row's plants are merged into a few
-visual meshes, pieces of `PIECE_LENGTH` along the row, each at every detail level of `corn.row_meshes`;
-`CornDetail` draws one level per piece, coarser the farther it is from the robot. Each stalk gets its own
-invisible capsule collider. Stalks are compliant: their contacts are soft springs
-(`STALK_TIMECONST`), so a stalk yields by a few centimetres like a bending stem and pushes back when
-released, without adding degrees of freedom to the simulation. The visual meshes do not bend.
+Rendering on a CPU is bound by draw calls and triangles, so each row's plants are merged into one visual
+mesh; with a level of detail (``lod_distance``), into pieces of `PIECE_LENGTH` along the row, each at both
+detail levels of `corn.row_meshes`, and `CornDetail` draws the coarse one where a piece is far from the
+robot. Each stalk gets its own invisible capsule collider. Stalks are compliant: their contacts are soft
+springs (`STALK_TIMECONST`), so a stalk yields by a few centimetres like a bending stem and pushes back
+when released, without adding degrees of freedom to the simulation. The visual meshes do not bend.
 """
 
 from __future__ import annotations
@@ -33,10 +33,6 @@ GROUND_MARGIN = 3.0
 PIECE_LENGTH = 1.0
 """Length (m) of a row's corn mesh pieces: short enough for the detail to follow the robot, long enough
 to keep draw calls few."""
-DETAIL_DISTANCES = (4.0,)
-"""A piece whose nearest plant is farther than this (m) from the robot is drawn at detail level 1
-(`corn.row_meshes`). At 96x128 and 90 deg a pixel spans 4.9 cm at 4 m, about the width of a leaf, and
-nearer rows hide most of what is that far: the images change in 0.04% of their pixels (`docs/corn_lod.md`)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +43,8 @@ class CornDetail:
     """(pieces, levels) geom ids."""
     boxes: np.ndarray
     """(pieces, 4): x min, x max, y min, y max of each piece's plants."""
+    distance: float
+    """A piece whose nearest plant is farther than this (m) from the robot is drawn coarse."""
 
     def update(self, model: mujoco.MjModel, xy: np.ndarray) -> np.ndarray:
         """Draw each piece at the level for its distance from ``xy``; returns the levels."""
@@ -54,7 +52,7 @@ class CornDetail:
         b = self.boxes
         dx = np.maximum(np.maximum(b[:, 0] - x, x - b[:, 1]), 0.0)
         dy = np.maximum(np.maximum(b[:, 2] - y, y - b[:, 3]), 0.0)
-        levels = np.minimum(np.searchsorted(DETAIL_DISTANCES, np.hypot(dx, dy)), self.geoms.shape[1] - 1)
+        levels = (np.hypot(dx, dy) > self.distance).astype(np.int64)
         groups = np.full(self.geoms.shape, UNUSED_DETAIL_GROUP, np.int32)
         groups[np.arange(len(levels)), levels] = CORN_GROUP
         model.geom_group[self.geoms] = groups
@@ -74,7 +72,8 @@ class World:
     field: Field
     plant_geom0: int
     """Geom id of plant 0's collider; plant ``i`` is geom ``plant_geom0 + i``."""
-    corn_detail: CornDetail
+    corn_detail: CornDetail | None
+    """The corn's level of detail, None at full detail everywhere."""
 
 
 def _soil_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
@@ -108,12 +107,14 @@ def build_world(
     image_size: tuple[int, int],
     camera_hfov_deg: float,
     birdseye_size: int,
+    lod_distance: float | None = None,
 ) -> World:
-    """Compile the scene for ``field``; ``image_size`` is the cameras' (height, width)."""
+    """Compile the scene for ``field``; ``image_size`` is the cameras' (height, width); ``lod_distance``
+    (m): draw the corn farther than this from the robot coarse (`CornDetail`)."""
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     _set_cameras(spec, image_size, camera_hfov_deg, birdseye_size)
     soil_rgb = _add_ground(spec, field, rng)
-    pieces = _add_corn(spec, field, rng)
+    pieces = _add_corn(spec, field, rng, pieces=lod_distance is not None)
     _add_stalk_colliders(spec, field)
     model = spec.compile()
     # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
@@ -124,12 +125,13 @@ def build_world(
     plant_geom0 = (
         mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "stalk0") if len(field.plants) else model.ngeom
     )
-    geoms = np.array(
-        [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names] for names, _ in pieces],
-        np.int32,
-    ).reshape(len(pieces), corn.DETAIL_LEVELS)
-    boxes = np.array([box for _, box in pieces], np.float64).reshape(len(pieces), 4)
-    return World(model=model, field=field, plant_geom0=plant_geom0, corn_detail=CornDetail(geoms, boxes))
+    detail = None
+    if lod_distance is not None:
+        names = [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ns] for ns, _ in pieces]
+        geoms = np.array(names, np.int32).reshape(len(pieces), corn.DETAIL_LEVELS)
+        boxes = np.array([box for _, box in pieces], np.float64).reshape(len(pieces), 4)
+        detail = CornDetail(geoms, boxes, lod_distance)
+    return World(model=model, field=field, plant_geom0=plant_geom0, corn_detail=detail)
 
 
 def _set_cameras(
@@ -197,20 +199,24 @@ def _add_ground(spec: mujoco.MjSpec, field: Field, rng: np.random.Generator) -> 
 
 
 def _add_corn(
-    spec: mujoco.MjSpec, field: Field, rng: np.random.Generator
+    spec: mujoco.MjSpec, field: Field, rng: np.random.Generator, pieces: bool
 ) -> list[tuple[list[str], tuple[float, float, float, float]]]:
-    """Each row's plants (each with its own drawn traits) as mesh pieces of `PIECE_LENGTH` at every detail
-    level, level 0 drawn; returns each piece's geom names by level and its plants' bounding box."""
+    """Each row's plants (each with its own drawn traits) as one mesh, or with ``pieces`` as mesh pieces of
+    `PIECE_LENGTH` at every detail level, level 0 drawn: then returns each piece's geom names by level and
+    its plants' bounding box."""
     plants = field.plants
     variety = next(v for v in corn.VARIETIES if v.name == field.variety)
     material = corn.add_corn_assets(spec)
-    pieces = []
+    out = []
     for r in np.unique(plants.row):
         idx = np.flatnonzero(plants.row == r)
         traits = [
             corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx
         ]
         levels = corn.row_meshes(traits, plants.xy[idx], plants.yaw[idx], rng)
+        if not pieces:
+            corn.add_mesh_geom(spec, f"corn_row{r}", levels[0][0], material)
+            continue
         piece = np.floor((plants.xy[idx, 0] - plants.xy[:, 0].min()) / PIECE_LENGTH).astype(np.int64)
         for k in np.unique(piece):
             members = np.flatnonzero(piece == k)
@@ -218,8 +224,8 @@ def _add_corn(
             for level, (name, (mesh, pid)) in enumerate(zip(names, levels, strict=True)):
                 corn.add_mesh_geom(spec, name, corn.sub_mesh(mesh, pid, members), material, drawn=level == 0)
             x, y = plants.xy[idx[members], 0], plants.xy[idx[members], 1]
-            pieces.append((names, (x.min(), x.max(), y.min(), y.max())))
-    return pieces
+            out.append((names, (x.min(), x.max(), y.min(), y.max())))
+    return out
 
 
 def _add_stalk_colliders(spec: mujoco.MjSpec, field: Field) -> None:
