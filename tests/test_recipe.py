@@ -6,7 +6,9 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.cli.recipe import EVAL_SEED, TRAIN_SEEDS
+from lerobot_rowturn.cli.recipe import EVAL_SEED, RECIPE, TRAIN_SEEDS
+from lerobot_rowturn.plugin.config import policy_config_path
+from lerobot_rowturn.sim.env import state_names
 
 
 def _recipe(argv):
@@ -28,9 +30,12 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     train_config = json.loads(
         (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
-    assert train_config["env"]["state_features"] == ["velocity", "heading", "displacement"]
+    bundled = json.loads(policy_config_path(RECIPE).read_text())["env"]["state_features"]
+    assert train_config["env"]["state_features"] == bundled  # collected, converted and trained with them
     state = train_config["policy"]["input_features"]["observation.state"]["shape"]
-    assert state == [5]
+    assert state == [len(state_names(bundled))]
+    raw = json.loads(next((out / "raw/mpc").glob("*/meta.json")).read_text())
+    assert raw["state_names"] == state_names(bundled)
     curve = json.loads((out / "learning_curve.json").read_text())
     assert [c["step"] for c in curve] == [2, 3]  # every second checkpoint, and the last
     assert not (out / "eval/000001").exists()
