@@ -202,9 +202,9 @@ class _Builder:
     """Collects instanced parts (vertices, uv, plant index, template faces) and assembles one mesh per
     detail level: a part added with ``lods`` has its own vertex subset and faces at each level."""
 
-    def __init__(self, n_plants: int) -> None:
+    def __init__(self, n_plants: int, levels: int) -> None:
         self.parts: list[list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = [
-            [] for _ in range(DETAIL_LEVELS)
+            [] for _ in range(levels)
         ]
         self.zmax = np.zeros(n_plants)
 
@@ -289,11 +289,13 @@ class _PlantArrays:
         return cls(h, r0, ll, wid, droop, angle, tint, cnt, tas, z_top)
 
 
-def _plants(traits: Sequence[PlantTraits], rng: np.random.Generator) -> list[tuple[MeshData, np.ndarray]]:
-    """All plants at the origin as one mesh per detail level (vectorised over plants), with each vertex's
-    plant index."""
+def _plants(
+    traits: Sequence[PlantTraits], rng: np.random.Generator, levels: int = DETAIL_LEVELS
+) -> list[tuple[MeshData, np.ndarray]]:
+    """All plants at the origin as one mesh for each of the first ``levels`` detail levels (vectorised over
+    plants), with each vertex's plant index; the random draws do not depend on ``levels``."""
     p = _PlantArrays.of(traits)
-    out = _Builder(len(traits))
+    out = _Builder(len(traits), levels)
     _add_stalks(out, p, rng)
     phi, z0, first = _add_leaves(out, p, rng)
     tp = np.flatnonzero(p.tassel)
@@ -452,7 +454,7 @@ def plant_mesh(traits: PlantTraits, rng: np.random.Generator) -> MeshData:
     Leaves alternate ~180 deg (with jitter) up the stalk; 16 triangles per leaf (both windings), 16 for the
     stalk, and on tasselled plants 27 for the tassel and 8 for the ear.
     """
-    return _plants([traits], rng)[0][0]
+    return _plants([traits], rng, levels=1)[0][0]
 
 
 def row_mesh(
@@ -462,17 +464,21 @@ def row_mesh(
 
     The same shapes as `merge_meshes` over `plant_mesh` calls (not the same random draws), ~20x faster.
     """
-    return row_meshes(traits, positions, yaws, rng)[0][0]
+    return row_meshes(traits, positions, yaws, rng, levels=1)[0][0]
 
 
 def row_meshes(
-    traits: Sequence[PlantTraits], positions: np.ndarray, yaws: np.ndarray, rng: np.random.Generator
+    traits: Sequence[PlantTraits],
+    positions: np.ndarray,
+    yaws: np.ndarray,
+    rng: np.random.Generator,
+    levels: int = DETAIL_LEVELS,
 ) -> list[tuple[MeshData, np.ndarray]]:
-    """`row_mesh` at every detail level from the same draws, each with its vertices' plant index: level 0
-    is the full mesh; level 1 has coarser leaves (`_LEAF_LODS`) for plants seen from afar."""
+    """`row_mesh` at the first ``levels`` detail levels from the same draws, each with its vertices' plant
+    index: level 0 is the full mesh; level 1 has coarser leaves (`_LEAF_LODS`) for plants seen from afar."""
     return [
         (MeshData(_place(mesh.vertices, pid, positions, yaws), mesh.faces, mesh.texcoords), pid)
-        for mesh, pid in _plants(traits, rng)
+        for mesh, pid in _plants(traits, rng, levels)
     ]
 
 

@@ -213,10 +213,12 @@ def _add_corn(
         traits = [
             corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx
         ]
-        levels = corn.row_meshes(traits, plants.xy[idx], plants.yaw[idx], rng)
         if not pieces:
-            corn.add_mesh_geom(spec, f"corn_row{r}", levels[0][0], material)
+            corn.add_mesh_geom(
+                spec, f"corn_row{r}", corn.row_mesh(traits, plants.xy[idx], plants.yaw[idx], rng), material
+            )
             continue
+        levels = corn.row_meshes(traits, plants.xy[idx], plants.yaw[idx], rng)
         piece = np.floor((plants.xy[idx, 0] - plants.xy[:, 0].min()) / PIECE_LENGTH).astype(np.int64)
         for k in np.unique(piece):
             members = np.flatnonzero(piece == k)
