@@ -525,6 +525,58 @@ def test_state_selection_keeps_the_named_entries(raw: dict[str, Path], tmp_path:
     _no_leftovers(root)
 
 
+def test_environment_state_takes_the_named_entries_out_of_the_state(
+    raw: dict[str, Path], tmp_path: Path
+) -> None:
+    """The lidar's entries as ``observation.environment_state`` (a policy's input beside the state), the
+    rest as ``observation.state``; datasets and episodes without them are refused."""
+    recorded = read_episode(list_episodes(raw["full"])[0])
+    names = recorded.meta["state_names"]
+    lidar = [n for n in names if n.startswith("lidar")]
+    root = tmp_path / "ds"
+    convert([raw["full"]], "local/x", root, environment_state=lidar, progress=False)
+    features = json.loads((root / "meta/info.json").read_text())["features"]
+    rest = [n for n in names if n not in lidar]
+    assert features["observation.environment_state"]["names"] == lidar
+    assert features["observation.state"]["names"] == rest
+    columns = _columns(_open(root))
+    for key, entries in (("observation.environment_state", lidar), ("observation.state", rest)):
+        want = recorded.steps["state"][:, [names.index(n) for n in entries]].astype(np.float32)
+        np.testing.assert_array_equal(np.stack(columns[key]), want)
+    assert "| `observation.environment_state` | `lidar0` | m |" in (root / "README.md").read_text()
+
+    with pytest.raises(ValueError, match="cannot append environment state \\[\\]"):
+        convert([raw["mpc"]], "local/x", root, mode="append", progress=False)
+    with pytest.raises(EpisodeError, match="lacks .* environment state") as err:
+        convert([raw["mpc"]], "local/x", tmp_path / "paper", environment_state=lidar, progress=False)
+    assert err.value.field == "state_names"
+    with pytest.raises(ValueError, match="none of the state"):
+        both = tmp_path / "both"
+        convert([raw["full"]], "local/x", both, state=["v", "lidar0"], environment_state=["lidar0"])
+    assert not (tmp_path / "paper").exists() and not (tmp_path / "both").exists()
+    _no_leftovers(root)
+
+
+def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path: Path) -> None:
+    """``cameras=[]``: a state-only dataset (LeRobot then decodes no video), appendable as such."""
+    root = tmp_path / "ds"
+    convert([raw["mpc"]], "local/x", root, cameras=[], progress=False)
+    info = json.loads((root / "meta/info.json").read_text())
+    assert not [k for k in info["features"] if k.startswith("observation.images")]
+    assert not (root / "videos").exists()
+    ds = _open(root)
+    assert ds.meta.video_keys == [] and "observation.state" in ds[0]
+    assert "stores none of their videos" in (root / "README.md").read_text()
+    with pytest.raises(ValueError, match="cannot append cameras \\['front', 'left', 'right'\\]"):
+        convert([raw["teleop"]], "local/x", root, mode="append", progress=False)
+    before = info["total_episodes"]
+    convert([raw["teleop"]], "local/x", root, cameras=[], mode="append", progress=False)
+    assert json.loads((root / "meta/info.json").read_text())["total_episodes"] > before
+    with pytest.raises(ValueError, match="unknown camera"):
+        convert([raw["mpc"]], "local/x", tmp_path / "rear", cameras=["rear"], progress=False)
+    _no_leftovers(root)
+
+
 def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: Path) -> None:
     import inspect
 

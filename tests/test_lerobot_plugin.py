@@ -15,12 +15,14 @@ import torch
 
 pytest.importorskip("lerobot")
 
+from lerobot.configs.types import FeatureType  # noqa: E402
 from lerobot.envs.configs import EnvConfig  # noqa: E402
 from lerobot.envs.utils import env_to_policy_features, preprocess_observation  # noqa: E402
 from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
 from lerobot.utils.import_utils import register_third_party_plugins  # noqa: E402
 
 from lerobot_rowturn.cli import evaluate  # noqa: E402
+from lerobot_rowturn.constants import LIDAR_SECTORS  # noqa: E402
 from lerobot_rowturn.evaluation.metrics import read_jsonl  # noqa: E402
 from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records  # noqa: E402
 from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig, policy_config_path  # noqa: E402
@@ -60,6 +62,35 @@ def test_features_match_the_observations():
         assert vec.call("task_description") == ("turn left, skip 1 row",)
     finally:
         vec.close()
+
+
+def test_environment_state_features_leave_the_state_for_observation_environment_state():
+    """``environment_state_features`` move those state entries, as measured, to their own LeRobot key."""
+    state = ["velocity", "heading", "lidar"]
+    split = CornRowTurnEnvConfig(**SMALL, state_features=state, environment_state_features=["lidar"])
+    whole = CornRowTurnEnvConfig(**SMALL, state_features=state)
+    features = env_to_policy_features(split)
+    assert features["observation.state"].shape == (3,)
+    assert features["observation.environment_state"].shape == (LIDAR_SECTORS,)
+    assert features["observation.environment_state"].type is FeatureType.ENV
+    batches = []
+    for cfg in (split, whole):
+        vec = cfg.create_envs(n_envs=1)["cornrowturn"][0]
+        try:
+            obs, _ = vec.reset(seed=[3])
+            obs, *_ = vec.step(np.array([[0.4, 0.2]], np.float32))
+            batches.append(preprocess_observation(obs))
+        finally:
+            vec.close()
+    ours, theirs = batches
+    assert ours.keys() == theirs.keys() | {"observation.environment_state"}
+    torch.testing.assert_close(
+        torch.cat([ours["observation.state"], ours["observation.environment_state"]], dim=-1),
+        theirs["observation.state"],
+    )
+    for bad in (["goal"], state):
+        with pytest.raises(ValueError, match="some, not all, of the state_features"):
+            CornRowTurnEnvConfig(state_features=state, environment_state_features=bad)
 
 
 def _teleport_to_success(env: CornRowTurnEnv) -> None:

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.cli.recipe import EVAL_SEED, RECIPE, TRAIN_SEEDS
+from lerobot_rowturn.cli.recipe import EVAL_SEED, RECIPE, START_CLIP_STEPS, TRAIN_SEEDS
 from lerobot_rowturn.plugin.config import policy_config_path
 from lerobot_rowturn.sim.env import state_names
 
@@ -20,7 +20,8 @@ def _recipe(argv):
 def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     out = tmp_path / "recipe"
     argv = [
-        *("--out", str(out), "--mpc-episodes", "2", "--dart-episodes", "1", "--steps", "3"),
+        *("--out", str(out), "--mpc-episodes", "2", "--dart-episodes", "1", "--start-episodes", "1"),
+        *("--steps", "3"),
         *("--save-freq", "1", "--eval-freq", "2", "--eval-episodes", "1", "--eval-episode-length", "12"),
         *("--workers", "1"),
     ]
@@ -30,12 +31,18 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     train_config = json.loads(
         (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
-    bundled = json.loads(policy_config_path(RECIPE).read_text())["env"]["state_features"]
-    assert train_config["env"]["state_features"] == bundled  # collected, converted and trained with them
-    state = train_config["policy"]["input_features"]["observation.state"]["shape"]
-    assert state == [len(state_names(bundled))]
-    raw = json.loads(next((out / "raw/mpc").glob("*/meta.json")).read_text())
-    assert raw["state_names"] == state_names(bundled)
+    bundled = json.loads(policy_config_path(RECIPE).read_text())["env"]
+    sensed, apart = bundled["state_features"], bundled["environment_state_features"]
+    for key in ("state_features", "environment_state_features"):  # collected, converted, trained with them
+        assert train_config["env"][key] == bundled[key]
+    inputs = train_config["policy"]["input_features"]
+    assert inputs["observation.state"]["shape"] == [len(state_names([f for f in sensed if f not in apart]))]
+    assert inputs["observation.environment_state"]["shape"] == [len(state_names(apart))]
+    for source in ("mpc", "dart", "starts"):
+        raw = [json.loads(p.read_text()) for p in (out / "raw" / source).glob("*/meta.json")]
+        assert raw and all(r["state_names"] == state_names(sensed) for r in raw)
+    clip = json.loads(next((out / "raw/starts").glob("*/meta.json")).read_text())
+    assert clip["outcome"]["steps"] <= START_CLIP_STEPS
     curve = json.loads((out / "learning_curve.json").read_text())
     assert [c["step"] for c in curve] == [2, 3]  # every second checkpoint, and the last
     assert not (out / "eval/000001").exists()

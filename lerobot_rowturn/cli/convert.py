@@ -13,6 +13,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from lerobot_rowturn.constants import CAMERAS, STATE_FEATURES
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
 from lerobot_rowturn.data.ray_tasks import add_ray_argument
@@ -33,6 +34,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--state",
         help="comma-separated observation.state entries to keep, e.g. v,omega (default: all recorded)",
+    )
+    parser.add_argument(
+        "--environment-state",
+        help="comma-separated state features (e.g. lidar) or entries to write as "
+        "observation.environment_state instead of into observation.state",
+    )
+    parser.add_argument(
+        "--cameras",
+        default=",".join(CAMERAS),
+        help="comma-separated cameras whose videos to write, or none (a state-only dataset)",
     )
     parser.add_argument(
         "--vcodec", choices=VCODECS, help="video codec (default: h264, or the dataset's own with --append)"
@@ -64,13 +75,19 @@ def _command_line(args: argparse.Namespace) -> str:
         f"--workers={args.workers}",
     ]
     parts += [
-        f"--{k}={getattr(args, k)}"
-        for k in ("sources", "state", "vcodec", "crf", "ray")
+        f"--{k.replace('_', '-')}={getattr(args, k)}"
+        for k in ("sources", "state", "environment_state", "cameras", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
     flags = ("only_success", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
     return shlex.join(parts)
+
+
+def _entries(text: str) -> list[str]:
+    """State entry names from a comma-separated list of entries and state features (`STATE_FEATURES`)."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    return [entry for n in names for entry in STATE_FEATURES.get(n, (n,))]
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -82,6 +99,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         crash_segments=args.crash_segments,
         sources=args.sources.split(",") if args.sources else None,
         state=[n.strip() for n in args.state.split(",")] if args.state else None,
+        environment_state=_entries(args.environment_state) if args.environment_state else None,
+        cameras=[] if args.cameras == "none" else [c.strip() for c in args.cameras.split(",") if c.strip()],
         vcodec=args.vcodec,
         crf=args.crf,
         workers=args.workers,

@@ -84,12 +84,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _env_config(
-    args: argparse.Namespace, height: int, width: int, metrics_path: Path | None, state: list[str]
+    args: argparse.Namespace,
+    height: int,
+    width: int,
+    metrics_path: Path | None,
+    state: list[str],
+    environment_state: list[str] | None = None,
 ) -> Any:
     from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig
 
     return CornRowTurnEnvConfig(
         state_features=state,
+        environment_state_features=environment_state or [],
         episode_length=args.episode_length,
         **options.task_settings(args),
         image_height=height,
@@ -98,21 +104,21 @@ def _env_config(
     )
 
 
+def _checkpoint_env(policy_path: Path) -> dict[str, Any]:
+    """The settings of the env the checkpoint was trained with (empty if it names none)."""
+    train = policy_path / "train_config.json"
+    return json.loads(train.read_text()).get("env") or {} if train.is_file() else {}
+
+
 def _checkpoint_image_size(policy_path: Path) -> tuple[int, int]:
+    """The checkpoint's camera size: that of its visual inputs, else its training env's (a policy
+    without images still gets a rendering env)."""
     config = json.loads((policy_path / "config.json").read_text())
     shapes = [f["shape"] for f in config["input_features"].values() if f["type"] == "VISUAL"]
-    if not shapes:
-        raise ValueError(f"{policy_path}/config.json has no visual input features")
-    return int(shapes[0][1]), int(shapes[0][2])
-
-
-def _checkpoint_state_features(policy_path: Path) -> list[str]:
-    """The ``state_features`` of the env the checkpoint was trained with (the paper's if it names none)."""
-    from lerobot_rowturn.sim.env import PAPER_STATE
-
-    train = policy_path / "train_config.json"
-    env = json.loads(train.read_text()).get("env") or {} if train.is_file() else {}
-    return list(env.get("state_features") or PAPER_STATE)
+    if shapes:
+        return int(shapes[0][1]), int(shapes[0][2])
+    env = _checkpoint_env(policy_path)
+    return int(env.get("image_height") or IMAGE_SIZE[0]), int(env.get("image_width") or IMAGE_SIZE[1])
 
 
 def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
@@ -121,10 +127,18 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
 
     if not (args.policy_path / "config.json").is_file():
         raise FileNotFoundError(f"no LeRobot checkpoint at {args.policy_path} (config.json missing)")
+    from lerobot_rowturn.sim.env import PAPER_STATE
+
     height, width = _checkpoint_image_size(args.policy_path)
-    state = args.state_features or _checkpoint_state_features(args.policy_path)
+    trained = _checkpoint_env(args.policy_path)
+    state = args.state_features or list(trained.get("state_features") or PAPER_STATE)
     cfg = _env_config(
-        args, args.image_height or height, args.image_width or width, out / EPISODES_FILE, state
+        args,
+        args.image_height or height,
+        args.image_width or width,
+        out / EPISODES_FILE,
+        state,
+        list(trained.get("environment_state_features") or []),
     )
     env_flags = {
         "episode_length": cfg.episode_length,
@@ -136,6 +150,7 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         "image_height": cfg.image_height,
         "image_width": cfg.image_width,
         "state_features": "[" + ",".join(cfg.state_features) + "]",
+        "environment_state_features": "[" + ",".join(cfg.environment_state_features) + "]",
         "metrics_path": cfg.metrics_path,
     }
     command = [

@@ -1,8 +1,9 @@
 """Reproduce the CPU recipe from nothing: a stock diffusion policy that turns, and its learning curve.
 
-Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations and MPC
-demonstrations with DART recovery noise (turn left, skip one row, both initial conditions, with the
-recipe's state features), one LeRobotDataset, the ``cpu-turn`` policy trained by stock ``lerobot-train``
+Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations, MPC
+demonstrations with DART recovery noise and MPC start clips (turn left, skip one row, both initial
+conditions, with the recipe's state features), one LeRobotDataset (the recipe's environment state features
+as ``observation.environment_state``), the ``cpu-turn`` policy trained by stock ``lerobot-train``
 with a checkpoint every ``--save-freq`` steps, every checkpoint and the MPC evaluated by ``rowturn eval``
 on the same held-out seeds, and ``REPORT.md`` with the learning curve (``learning_curve.png``), the
 success per initial condition and the final policy's per-phase errors.
@@ -17,13 +18,16 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage, write_report
+from lerobot_rowturn.constants import CAMERAS
 
 RECIPE = "cpu-turn"
 TASK = ["--direction", "left", "--rows-to-skip", "1"]
-TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000}
+TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000, "starts": 400_000}
 """First seed of each demonstration source; held-out evaluation seeds must stay clear of these ranges."""
 EVAL_SEED = 5_000_000
 REPO_ID = "local/rowturn_cpu_turn"
+START_CLIP_STEPS = 30
+"""Length of a start clip (3 s at 10 Hz): the departure from rest, which full episodes hold once each."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +38,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--teleop-episodes", type=int, default=0, help="synthetic-teleop crash-and-recover demonstrations"
+    )
+    parser.add_argument(
+        "--start-episodes",
+        type=int,
+        default=200,
+        help=f"MPC start clips: the first {START_CLIP_STEPS} steps of an episode, for the policy's departure",
+    )
+    parser.add_argument(
+        "--cameras",
+        default="none",
+        help="comma-separated cameras whose videos the dataset keeps, or none: the policy then conditions "
+        "on the state and the lidar alone, fast on a CPU (with cameras it also trains a ResNet-18 on them)",
     )
     parser.add_argument("--steps", type=int, help="training steps (default: the cpu-turn config's)")
     parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
@@ -58,8 +74,13 @@ def _recipe_config() -> dict[str, Any]:
 
 
 def _check(args: argparse.Namespace) -> None:
-    counts = {"mpc": args.mpc_episodes, "dart": args.dart_episodes, "teleop": args.teleop_episodes}
-    if min(counts.values()) < 0 or args.mpc_episodes + args.dart_episodes + args.teleop_episodes < 1:
+    counts = {
+        "mpc": args.mpc_episodes,
+        "dart": args.dart_episodes,
+        "teleop": args.teleop_episodes,
+        "starts": args.start_episodes,
+    }
+    if min(counts.values()) < 0 or sum(counts.values()) < 1:
         raise ValueError("episode counts must be >= 0 and at least one demonstration is needed")
     for source, first in TRAIN_SEEDS.items():
         if first <= args.eval_seed + args.eval_episodes - 1 and args.eval_seed <= first + counts[source] - 1:
@@ -68,6 +89,8 @@ def _check(args: argparse.Namespace) -> None:
             )
     if args.eval_episodes < 1:
         raise ValueError("--eval-episodes must be >= 1")
+    if args.cameras != "none" and (unknown := set(args.cameras.split(",")) - set(CAMERAS)):
+        raise ValueError(f"--cameras: unknown camera(s) {sorted(unknown)}; cameras are {list(CAMERAS)}")
     if any(v is not None and v < 1 for v in (args.steps, args.save_freq, args.eval_freq)):
         raise ValueError("--steps, --save-freq and --eval-freq must be >= 1")
 
@@ -128,6 +151,7 @@ def _report(
         stages,
         recipe=RECIPE,
         state_features=config["env"]["state_features"],
+        environment_state_features=config["env"].get("environment_state_features", []),
         eval_seed=eval_seed,
         curve=curve,
         final=final,
@@ -145,11 +169,13 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     steps = args.steps or config["steps"]
     save_freq = args.save_freq or config["save_freq"]
     state = ",".join(config["env"]["state_features"])
+    environment_state = config["env"].get("environment_state_features", [])
     stages: dict[str, dict[str, Any]] = {}
     sources = (
         ("mpc", "mpc", args.mpc_episodes, []),
         ("dart", "mpc", args.dart_episodes, ["--perturb", "dart"]),
         ("teleop", "synthetic-teleop", args.teleop_episodes, []),
+        ("starts", "mpc", args.start_episodes, ["--max-steps", str(START_CLIP_STEPS)]),
     )
     raw_dirs = []
     for name, expert, n, extra in sources:
@@ -166,6 +192,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raw_dirs.append(str(raw))
     dataset = out / "dataset"
     convert_argv = [*raw_dirs, "--repo-id", REPO_ID, "--root", str(dataset), "--crash-segments", "drop"]
+    if environment_state:
+        convert_argv += ["--environment-state", ",".join(environment_state)]
+    convert_argv += ["--cameras", args.cameras]
     stages["convert"] = stage(
         out, "convert", lambda: run_rowturn("convert", [*convert_argv, "--overwrite", "--no-progress"])
     )

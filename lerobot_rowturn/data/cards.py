@@ -22,7 +22,7 @@ import jinja2
 
 from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
 from lerobot_rowturn.data.episodes import UNKNOWN_INT
-from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR
+from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR, dataset_cameras
 from lerobot_rowturn.datasets_cards import CARDS_DIR
 from lerobot_rowturn.envs import ROBOT_XML
 
@@ -172,9 +172,14 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
         features.append(
             {"name": name, "dtype": ft["dtype"], "shape": tuple(ft["shape"]), "names": names, "doc": doc}
         )
-    front = info["features"]["observation.images.front"]
+    stored = dataset_cameras(info["features"])
+    video = info["features"][f"observation.images.{stored[0]}"] if stored else {}
     docs, mpc = state_docs(), source_values("lerobot_rowturn.experts.mpc")
-    state = [(name, *docs[name]) for name in info["features"]["observation.state"]["names"]]
+    state = [
+        (key, name, *docs[name])
+        for key in ("observation.state", "observation.environment_state")
+        for name in info["features"].get(key, {}).get("names", [])
+    ]
     return {
         "pretty_name": f"CornRowTurn demonstrations ({repo_id})",
         "tags": TAGS,
@@ -190,12 +195,14 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
         "robot_type": info.get("robot_type"),
         "robot": next((r["robot"] for r in raw if r.get("robot")), None),
         "cameras": camera_poses(),
-        "image_shape": front["shape"],
+        "stored_cameras": stored,
+        "image_shape": video.get("shape") or rows[0]["image_shape"],
         "hfov": ", ".join(sorted({f"{r['camera_hfov_deg']:g}" for r in raw if r.get("camera_hfov_deg")}))
         or "-",
-        "vcodec": (front.get("info") or {}).get("video.codec", "-"),
+        "vcodec": (video.get("info") or {}).get("video.codec", "-"),
         "features": features,
         "state": state,
+        "environment_state": "observation.environment_state" in info["features"],
         "odometry_noise": source_values("lerobot_rowturn.sim.env", "CornRowTurnEnv")["odometry_noise"],
         "gains": {"mu": mpc["MU"], "nu": mpc["NU"]},
         "commands": list(dict.fromkeys(r["converted_by"] for r in rows)),

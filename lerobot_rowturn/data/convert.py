@@ -45,7 +45,7 @@ from lerobot_rowturn.data.episodes import (
     read_episode,
     state_names,
 )
-from lerobot_rowturn.data.schema import EXTRAS, ROBOT_TYPE, SIDECAR, features_for
+from lerobot_rowturn.data.schema import EXTRAS, ROBOT_TYPE, SIDECAR, dataset_cameras, features_for
 
 VCODECS = ("h264", "libsvtav1")
 DEFAULT_CRF = {"h264": 23, "libsvtav1": 30}
@@ -67,6 +67,8 @@ class _Item:
     runs: list[tuple[int, int]]
     state_columns: list[int] | None = None
     """Which of the episode's recorded state entries the dataset keeps (None: all)."""
+    environment_columns: list[int] | None = None
+    """Which recorded state entries go to ``observation.environment_state`` (None: no such feature)."""
 
 
 @dataclass
@@ -93,12 +95,17 @@ def _bad(err: EpisodeError) -> dict[str, str]:
     return {"episode": str(err.path), "field": err.field, "problem": err.problem}
 
 
-def frame_columns(ep: Episode, state_columns: list[int] | None = None) -> dict[str, np.ndarray]:
+def frame_columns(
+    ep: Episode, state_columns: list[int] | None = None, environment_columns: list[int] | None = None
+) -> dict[str, np.ndarray]:
     """The episode's non-image features as (num_frames, size) arrays of the feature dtype; ``state_columns``
-    picks the recorded state entries to keep (None: all)."""
+    picks the recorded state entries to keep (None: all), ``environment_columns`` those to give as
+    ``observation.environment_state`` (None: none)."""
     s, n = ep.steps, ep.num_frames
     state = s["state"] if state_columns is None else s["state"][:, state_columns]
     cols = {"observation.state": state.astype(np.float32), "action": s["action"].astype(np.float32)}
+    if environment_columns is not None:
+        cols["observation.environment_state"] = s["state"][:, environment_columns].astype(np.float32)
     for raw, (name, dtype, size, _, _) in EXTRAS.items():
         cols[name] = s[raw].astype(dtype).reshape(n, size)
     return cols
@@ -136,10 +143,11 @@ def _row(
 def _write(ds: Any, items: Iterable[_Item], skip_bad: bool, command: str, bar: Any = None) -> _Written:
     """Add ``items`` to the open dataset ``ds``; a bad episode is raised or, with ``skip_bad``, reported."""
     out = _Written()
+    cameras = dataset_cameras(ds.features)
     for item in items:
         ep = item.episode
         try:
-            images = {cam: ep.frames(cam) for cam in CAMERAS}
+            images = {cam: ep.frames(cam) for cam in cameras}
         except EpisodeError as e:
             if not skip_bad:
                 raise
@@ -147,11 +155,11 @@ def _write(ds: Any, items: Iterable[_Item], skip_bad: bool, command: str, bar: A
             if bar is not None:
                 bar.update(sum(b - a for a, b in item.runs))
             continue
-        cols, task = frame_columns(ep, item.state_columns), ep.meta["task_string"]
+        cols, task = frame_columns(ep, item.state_columns, item.environment_columns), ep.meta["task_string"]
         for part, (a, b) in enumerate(item.runs):
             index = ds.meta.total_episodes
             for t in range(a, b):
-                frame = {f"observation.images.{cam}": images[cam][t] for cam in CAMERAS}
+                frame = {f"observation.images.{cam}": images[cam][t] for cam in cameras}
                 frame.update({k: v[t] for k, v in cols.items()}, task=task)
                 ds.add_frame(frame)
             ds.save_episode()
@@ -411,6 +419,7 @@ def _scan(
     shape: tuple[int, ...] | None,
     state: tuple[str, ...] | None,
     state_subset: bool,
+    environment_state: tuple[str, ...],
     only_success: bool,
     drop_crash: bool,
     sources: Sequence[str] | None,
@@ -420,9 +429,9 @@ def _scan(
     """Read and check every raw episode's metadata and steps (cheap; videos are decoded while writing).
 
     ``fps``, ``shape`` and the ``state`` names are the dataset's, or None to take them from the first
-    good episode; with ``state_subset`` each episode must hold the ``state`` entries among others, and
-    only those are kept. Episodes whose `_identity` is in ``seen`` (those in the dataset) or met before are
-    duplicates."""
+    good episode (less the ``environment_state`` entries, which every episode must record); with
+    ``state_subset`` each episode must hold the ``state`` entries among others, and only those are kept.
+    Episodes whose `_identity` is in ``seen`` (those in the dataset) or met before are duplicates."""
     scan = _Scan()
     for raw_dir in raw_dirs:
         for path in list_episodes(Path(raw_dir)):
@@ -439,11 +448,15 @@ def _scan(
                     problem = f"is {got}, but the dataset's images are {shape} (one dataset, one image size)"
                     raise EpisodeError(path, "image_shape", problem)
                 names = state_names(meta)
-                state = state or tuple(names)
+                if missing := [n for n in environment_state if n not in names]:
+                    problem = f"is {names}, which lacks {missing} of the dataset's environment state"
+                    raise EpisodeError(path, "state_names", problem)
+                rest = tuple(n for n in names if n not in environment_state)
+                state = state or rest
                 if state_subset and (missing := [n for n in state if n not in names]):
                     problem = f"is {names}, which lacks {missing} of the dataset's state {list(state)}"
                     raise EpisodeError(path, "state_names", problem)
-                if not state_subset and tuple(names) != state:
+                if not state_subset and rest != state:
                     problem = f"is {names}, but the dataset's state is {list(state)}"
                     raise EpisodeError(path, "state_names", problem)
             except EpisodeError as e:
@@ -466,8 +479,9 @@ def _scan(
             if not runs:
                 scan.filtered["all_crash"] += 1
                 continue
-            columns = [names.index(n) for n in state] if state_subset else None
-            scan.items.append(_Item(ep, runs, columns))
+            columns = [names.index(n) for n in state] if state_subset or environment_state else None
+            apart = [names.index(n) for n in environment_state] if environment_state else None
+            scan.items.append(_Item(ep, runs, columns, apart))
     if not scan.items:
         dirs = [str(d) for d in raw_dirs]
         raise ValueError(
@@ -484,12 +498,16 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
     from lerobot.utils.constants import DEFAULT_FEATURES
 
     info = json.loads((root / "meta" / "info.json").read_text())
-    front = info["features"].get("observation.images.front", {})
-    theirs = {k: v for k, v in _spec(info["features"]).items() if k not in DEFAULT_FEATURES}
-    state = info["features"].get("observation.state", {}).get("names") or PAPER_STATE_NAMES
-    if not front or theirs != _spec(features_for(front["shape"], state)):
+    features = info["features"]
+    cameras = dataset_cameras(features)
+    video = features[f"observation.images.{cameras[0]}"] if cameras else {}
+    theirs = {k: v for k, v in _spec(features).items() if k not in DEFAULT_FEATURES}
+    state = features.get("observation.state", {}).get("names") or PAPER_STATE_NAMES
+    apart = features.get("observation.environment_state", {}).get("names") or ()
+    mine = features_for(video.get("shape", (0, 0, 3)), state, apart, cameras)
+    if "observation.state" not in features or theirs != _spec(mine):
         raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
-    encoder = RGBEncoderConfig.from_video_info(front.get("info"))
+    encoder = RGBEncoderConfig.from_video_info(video.get("info"))
     for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
         if asked is not None and asked != have:
             raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
@@ -511,6 +529,8 @@ def convert(
     crash_segments: Literal["keep", "drop"] = "keep",
     sources: Sequence[str] | None = None,
     state: Sequence[str] | None = None,
+    environment_state: Sequence[str] | None = None,
+    cameras: Sequence[str] = CAMERAS,
     vcodec: str | None = None,
     crf: int | None = None,
     workers: int = 1,
@@ -530,12 +550,15 @@ def convert(
     converter wrote, holding none of ``raw_dirs``, is replaced or appended to. A new dataset defaults to
     h264. ``state`` names the recorded ``observation.state`` entries to keep, in that order (None: all,
     and every episode must record the same): one collection then serves datasets of fewer state features
-    (``["v", "omega"]``, the paper's). ``workers > 1`` writes shards in forkserver processes (which exit
-    with this one, even when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a
-    calling script needs the ``if __name__ == "__main__":`` guard). With ``ray`` (an address, or
-    `ray_tasks.LOCAL` for a local Ray of ``workers`` CPUs) the ``workers`` shards are Ray tasks instead,
-    which on a cluster needs ``raw_dirs`` and ``root`` on a shared file system. Returns the run's summary,
-    which lists skipped ``duplicates``.
+    (``["v", "omega"]``, the paper's). ``environment_state`` names recorded state entries to write as
+    ``observation.environment_state`` instead (e.g. the lidar's, for a policy without images; LeRobot's
+    diffusion policy conditions on it beside ``observation.state``). ``cameras`` are those whose videos
+    the dataset holds (none: a state-only dataset, which trains without decoding video). ``workers > 1``
+    writes shards in forkserver processes (which exit with this one, even when it is killed) and merges
+    them with LeRobot's ``aggregate_datasets`` (a calling script needs the ``if __name__ == "__main__":``
+    guard). With ``ray`` (an address, or `ray_tasks.LOCAL` for a local Ray of ``workers`` CPUs) the
+    ``workers`` shards are Ray tasks instead, which on a cluster needs ``raw_dirs`` and ``root`` on a
+    shared file system. Returns the run's summary, which lists skipped ``duplicates``.
 
     Raises:
         EpisodeError: a raw episode is bad (unless ``skip_bad``); ``root`` is left untouched.
@@ -543,7 +566,10 @@ def convert(
         ValueError: bad options, a ``root`` that is not ours to replace, an incompatible dataset to append
             to, or nothing to convert.
     """
-    _check_options(crash_segments, sources, state, workers)
+    apart = tuple(environment_state or ())
+    _check_options(crash_segments, sources, state, apart, workers)
+    if unknown := [c for c in cameras if c not in CAMERAS]:
+        raise ValueError(f"unknown camera(s) {unknown}; cameras are {list(CAMERAS)}")
     root = Path(root).absolute()
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
@@ -553,9 +579,12 @@ def convert(
 
     kept = tuple(state) if state is not None else None
     if append:
-        target = _append_target(root, vcodec, crf, kept)
+        target = _append_target(root, vcodec, crf, kept, apart, tuple(cameras))
     else:
-        target = _Target(encoder_config(vcodec or "h264", crf), state_subset=kept is not None, state=kept)
+        encoder = encoder_config(vcodec or "h264", crf)
+        target = _Target(
+            encoder, kept is not None, state=kept, environment_state=apart, cameras=tuple(cameras)
+        )
     seen = {_identity(row) for row in target.old_rows}
     scan, target.fps, target.shape, target.state = _scan(
         raw_dirs,
@@ -563,6 +592,7 @@ def convert(
         target.shape,
         target.state,
         target.state_subset,
+        target.environment_state,
         only_success,
         crash_segments == "drop",
         sources,
@@ -625,7 +655,11 @@ def _per_source(rows: list[dict[str, Any]]) -> dict[str, dict[str, int]]:
 
 
 def _check_options(
-    crash_segments: str, sources: Sequence[str] | None, state: Sequence[str] | None, workers: int
+    crash_segments: str,
+    sources: Sequence[str] | None,
+    state: Sequence[str] | None,
+    environment_state: tuple[str, ...],
+    workers: int,
 ) -> None:
     if crash_segments not in ("keep", "drop"):
         raise ValueError(f"crash_segments must be 'keep' or 'drop', got {crash_segments!r}")
@@ -635,6 +669,11 @@ def _check_options(
         raise ValueError(f"workers must be >= 1, got {workers}")
     if state is not None and (not state or len(set(state)) != len(state)):
         raise ValueError(f"state must name each kept entry once, got {list(state)}")
+    if len(set(environment_state)) != len(environment_state) or set(environment_state) & set(state or ()):
+        raise ValueError(
+            f"environment_state must name each entry once and none of the state {list(state or ())},"
+            f" got {list(environment_state)}"
+        )
 
 
 @dataclass
@@ -647,17 +686,36 @@ class _Target:
     fps: int | None = None
     shape: tuple[int, ...] | None = None
     state: tuple[str, ...] | None = None
+    environment_state: tuple[str, ...] = ()
+    cameras: tuple[str, ...] = CAMERAS
     old_rows: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _append_target(root: Path, vcodec: str | None, crf: int | None, state: tuple[str, ...] | None) -> _Target:
-    """The `_Target` of the dataset at ``root`` to append to; ``state``, if named, must be its state."""
+def _append_target(
+    root: Path,
+    vcodec: str | None,
+    crf: int | None,
+    state: tuple[str, ...] | None,
+    environment_state: tuple[str, ...],
+    cameras: tuple[str, ...],
+) -> _Target:
+    """The `_Target` of the dataset at ``root`` to append to; ``state``, if named, must be its state,
+    ``environment_state`` its environment state and ``cameras`` its cameras."""
     info, encoder, old_rows = _existing(root, vcodec, crf)
     names = tuple(info["features"]["observation.state"]["names"])
     if state is not None and state != names:
         raise ValueError(f"cannot append state {list(state)} to {root}, whose state is {list(names)}")
-    shape = tuple(info["features"]["observation.images.front"]["shape"])
-    return _Target(encoder, state is not None, info["fps"], shape, names, old_rows)
+    apart = tuple(info["features"].get("observation.environment_state", {}).get("names") or ())
+    if environment_state != apart:
+        raise ValueError(
+            f"cannot append environment state {list(environment_state)} to {root}, whose environment"
+            f" state is {list(apart)}"
+        )
+    have = tuple(dataset_cameras(info["features"]))
+    if cameras != have:
+        raise ValueError(f"cannot append cameras {list(cameras)} to {root}, whose cameras are {list(have)}")
+    shape = tuple(info["features"][f"observation.images.{have[0]}"]["shape"]) if have else None
+    return _Target(encoder, state is not None, info["fps"], shape, names, apart, have, old_rows)
 
 
 def _write_dataset(
@@ -677,7 +735,7 @@ def _write_dataset(
     from tqdm import tqdm
 
     assert target.fps is not None and target.shape is not None and target.state is not None
-    features = features_for(target.shape, target.state)
+    features = features_for(target.shape, target.state, target.environment_state, target.cameras)
     total = sum(b - a for it in items for a, b in it.runs)
     queue = max(b - a for it in items for a, b in it.runs) + 1
     work = _hidden(root, "tmp")

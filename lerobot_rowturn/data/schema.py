@@ -43,21 +43,38 @@ EXTRAS: dict[str, tuple[str, str, int, list[str] | None, str]] = {
 MAIN_FEATURES = {
     "observation.images.<camera>": "uint8 RGB 0-255, (H, W, 3)",
     "observation.state": "the env's agent_pos: measured [v, omega] and more (see Sensors)",
+    "observation.environment_state": "state entries set apart for a policy's environment input (see Sensors)",
     "action": "m/s, rad/s; the source's intended command [v, omega], what a policy learns",
 }
 
 
 def features_for(
-    image_shape: Sequence[int], state: Sequence[str] = PAPER_STATE_NAMES
+    image_shape: Sequence[int],
+    state: Sequence[str] = PAPER_STATE_NAMES,
+    environment_state: Sequence[str] = (),
+    cameras: Sequence[str] = CAMERAS,
 ) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature spec for images of ``image_shape`` (H, W, 3) and a state named ``state``."""
+    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), a state named
+    ``state`` and, if any, an environment state named ``environment_state``."""
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
         f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
         for cam in CAMERAS
+        if cam in cameras
     }
     feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
+    if environment_state:
+        feats["observation.environment_state"] = {
+            "dtype": "float32",
+            "shape": (len(environment_state),),
+            "names": list(environment_state),
+        }
     feats["action"] = {"dtype": "float32", "shape": (2,), "names": VW}
     for name, dtype, size, names, _ in EXTRAS.values():
         feats[name] = {"dtype": dtype, "shape": (size,), "names": names}
     return feats
+
+
+def dataset_cameras(features: dict[str, Any]) -> list[str]:
+    """The cameras whose videos a dataset with these ``features`` holds, in `CAMERAS` order."""
+    return [cam for cam in CAMERAS if f"observation.images.{cam}" in features]

@@ -10,11 +10,13 @@ from __future__ import annotations
 import functools
 import importlib.resources
 import uuid
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
@@ -37,11 +39,47 @@ def policy_config_path(name: str) -> Path:
     return Path(str(importlib.resources.files("lerobot_rowturn.plugin") / "policy_configs" / f"{name}.json"))
 
 
-def _make_env(gym_id: str, kwargs: dict[str, Any], metrics_path: str | None, run_id: str) -> gym.Env:
+class SplitEnvironmentState(gym.ObservationWrapper):
+    """Moves the ``features`` (some of the env's ``state_features``) out of ``agent_pos`` into
+    ``environment_state``, which LeRobot reads as ``observation.environment_state``."""
+
+    def __init__(self, env: gym.Env, features: Sequence[str]) -> None:
+        super().__init__(env)
+        moved = set(state_names(features))
+        names = env.unwrapped.state_names
+        self._state = [i for i, n in enumerate(names) if n not in moved]
+        self._environment = [i for i, n in enumerate(names) if n in moved]
+        box = functools.partial(gym.spaces.Box, -np.inf, np.inf, dtype=np.float32)
+        self.observation_space = gym.spaces.Dict(
+            {
+                **env.observation_space.spaces,
+                "agent_pos": box((len(self._state),)),
+                "environment_state": box((len(self._environment),)),
+            }
+        )
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        state = observation["agent_pos"]
+        return {
+            **observation,
+            "agent_pos": state[self._state],
+            "environment_state": state[self._environment],
+        }
+
+
+def _make_env(
+    gym_id: str,
+    kwargs: dict[str, Any],
+    environment_state: Sequence[str],
+    metrics_path: str | None,
+    run_id: str,
+) -> gym.Env:
     """One env for a vector env: module-level so AsyncVectorEnv workers can unpickle it."""
     from lerobot.envs.utils import FreezeAfterEpisodeEnd
 
     env = gym.make(gym_id, disable_env_checker=True, **kwargs)
+    if environment_state:
+        env = SplitEnvironmentState(env, environment_state)
     return FreezeAfterEpisodeEnd(EpisodeMetricsLogger(env, metrics_path, run_id))
 
 
@@ -49,8 +87,8 @@ def _make_env(gym_id: str, kwargs: dict[str, Any], metrics_path: str | None, run
 @dataclass
 class CornRowTurnEnvConfig(EnvConfig):
     """CornRowTurn-v0 for LeRobot: three cameras ``observation.images.{front,left,right}`` and
-    ``observation.state`` (the ``state_features``, by default the measured ``[v, omega]``); action
-    ``[v, omega]``.
+    ``observation.state`` (the ``state_features``, by default the measured ``[v, omega]``, less those
+    in ``environment_state_features``, which go to ``observation.environment_state``); action ``[v, omega]``.
 
     ``direction`` and ``initial_condition`` take one value or ``random`` (drawn per episode; ``both``, the
     older name, is an alias, so older checkpoints' configs still load).
@@ -69,7 +107,10 @@ class CornRowTurnEnvConfig(EnvConfig):
     image_width: int = IMAGE_SIZE[1]
     camera_hfov_deg: float = 90.0
     state_features: list[str] = field(default_factory=lambda: list(PAPER_STATE))
-    """What ``observation.state`` holds (`constants.STATE_FEATURES`); the paper's is ``[velocity]``."""
+    """What the robot measures (`constants.STATE_FEATURES`); the paper's is ``[velocity]``."""
+    environment_state_features: list[str] = field(default_factory=list)
+    """Of the ``state_features``, those given as ``observation.environment_state`` instead of in
+    ``observation.state`` (the diffusion policy conditions on both; without images it needs this one)."""
     render_mode: str | None = "rgb_array"
     metrics_path: str | None = None
     """Append one JSON line of row-skip metrics per finished episode here (None: off)."""
@@ -77,13 +118,18 @@ class CornRowTurnEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        apart = self.environment_state_features
+        kept = [f for f in self.state_features if f not in apart]
+        if not kept or any(f not in self.state_features for f in apart):
+            raise ValueError(
+                f"environment_state_features {apart} must be some, not all, of the state_features "
+                f"{self.state_features}"
+            )
         # Visual keys already in policy form, so `--eval.recording=true` can name its dataset features.
         image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3))
         self.features = {
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(2,)),
-            "agent_pos": PolicyFeature(
-                type=FeatureType.STATE, shape=(len(state_names(self.state_features)),)
-            ),
+            "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(len(state_names(kept)),)),
             **{f"observation.images.{cam}": image for cam in CAMERAS},
         }
         self.features_map = {
@@ -91,6 +137,11 @@ class CornRowTurnEnvConfig(EnvConfig):
             "agent_pos": "observation.state",
             **{f"observation.images.{cam}": f"observation.images.{cam}" for cam in CAMERAS},
         }
+        if apart:
+            self.features["environment_state"] = PolicyFeature(
+                type=FeatureType.ENV, shape=(len(state_names(apart)),)
+            )
+            self.features_map["environment_state"] = "observation.environment_state"
 
     @property
     def package_name(self) -> str:
@@ -131,7 +182,12 @@ class CornRowTurnEnvConfig(EnvConfig):
         from gymnasium.vector import AutoresetMode
 
         make_one = functools.partial(
-            _make_env, self.gym_id, self.gym_kwargs, self.metrics_path, uuid.uuid4().hex[:12]
+            _make_env,
+            self.gym_id,
+            self.gym_kwargs,
+            tuple(self.environment_state_features),
+            self.metrics_path,
+            uuid.uuid4().hex[:12],
         )
         kwargs: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP}
         if use_async_envs and n_envs > 1:

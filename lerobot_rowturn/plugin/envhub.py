@@ -30,6 +30,7 @@ SETTINGS = (
     "image_width",
     "camera_hfov_deg",
     "state_features",
+    "environment_state_features",
 )
 """The `CornRowTurnEnvConfig` fields an entry pins."""
 _README = """---
