@@ -1,10 +1,11 @@
 """Training throughput of each bundled diffusion preset: samples/s of LeRobot's diffusion update on the CPU.
 
-Builds the stock `DiffusionPolicy` from each preset's policy section (three 96x128 cameras, the preset's
-state), with normalisation stats of a plausible range, and times ``--steps`` optimizer updates on random
-batches of the preset's batch size after one warm-up update, side by side in one process. Data loading is
-left out (``lerobot-train`` measured it at under 0.1 s a step). The ``paper`` preset is a GPU recipe; on
-the CPU it is timed at batch 8 so the run stays short, and its figure says so.
+Builds the stock `DiffusionPolicy` from each preset's policy section (its ``input_features`` where it names
+them, else three 96x128 cameras and the preset's state), with normalisation stats of a plausible range, and
+times ``--steps`` optimizer updates on random batches of the preset's batch size after one warm-up update,
+side by side in one process. Data loading is left out (``lerobot-train`` measured it at under 0.1 s a step).
+The ``paper`` preset is a GPU recipe; on the CPU it is timed at batch 8 so the run stays short, and its
+figure says so.
 """
 
 from __future__ import annotations
@@ -31,26 +32,32 @@ def _policy(preset: str):
     for key in ("resize_shape", "crop_shape"):
         if fields.get(key) is not None:
             fields[key] = tuple(fields[key])
-    env = CornRowTurnEnvConfig(state_features=config["env"].get("state_features", ["velocity"]))
-    image = env.features["observation.images.front"].shape
-    visual = PolicyFeature(type=FeatureType.VISUAL, shape=(3, image[0], image[1]))
-    inputs = {k: visual for k in env.features if k.startswith("observation.images.")}
-    n_state = len(state_names(env.state_features))
-    inputs["observation.state"] = PolicyFeature(type=FeatureType.STATE, shape=(n_state,))
+    fields.pop("input_features", None)
+    if named := config["policy"].get("input_features"):
+        inputs = {
+            k: PolicyFeature(type=FeatureType[f["type"]], shape=tuple(f["shape"])) for k, f in named.items()
+        }
+    else:
+        env = CornRowTurnEnvConfig(state_features=config["env"].get("state_features", ["velocity"]))
+        image = env.features["observation.images.front"].shape
+        visual = PolicyFeature(type=FeatureType.VISUAL, shape=(3, image[0], image[1]))
+        inputs = {k: visual for k in env.features if k.startswith("observation.images.")}
+        n_state = len(state_names(env.state_features))
+        inputs["observation.state"] = PolicyFeature(type=FeatureType.STATE, shape=(n_state,))
     outputs = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(2,))}
     cfg = DiffusionConfig(**fields, device="cpu", input_features=inputs, output_features=outputs)
-    return DiffusionPolicy(cfg), config["batch_size"], inputs, n_state
+    return DiffusionPolicy(cfg), config["batch_size"], inputs
 
 
 def bench_preset(preset: str, steps: int) -> dict:
-    policy, batch_size, inputs, n_state = _policy(preset)
+    policy, batch_size, inputs = _policy(preset)
     cfg = policy.config
     batch_size = min(batch_size, CPU_BATCH_CAP.get(preset, batch_size))
     n_obs, horizon = cfg.n_obs_steps, cfg.horizon
-    batch = {
-        k: torch.rand(batch_size, n_obs, *f.shape) for k, f in inputs.items() if k.startswith("observation.i")
+    batch = {  # images in [0, 1], states standard normal
+        k: (torch.rand if k.startswith("observation.images.") else torch.randn)(batch_size, n_obs, *f.shape)
+        for k, f in inputs.items()
     }
-    batch["observation.state"] = torch.randn(batch_size, n_obs, n_state)
     batch["action"] = torch.randn(batch_size, horizon, 2)
     batch["action_is_pad"] = torch.zeros(batch_size, horizon, dtype=torch.bool)
     optimizer = torch.optim.Adam(policy.parameters(), lr=1e-4)

@@ -3,10 +3,10 @@
 Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations, MPC
 demonstrations with DART recovery noise and MPC start clips (turn left, skip one row, both initial
 conditions, with the recipe's state features), one LeRobotDataset (the recipe's environment state features
-as ``observation.environment_state``), the ``cpu-turn`` policy trained by stock ``lerobot-train``
-with a checkpoint every ``--save-freq`` steps, every checkpoint and the MPC evaluated by ``rowturn eval``
-on the same held-out seeds, and ``REPORT.md`` with the learning curve (``learning_curve.png``), the
-success per initial condition and the final policy's per-phase errors.
+as ``observation.environment_state``, the videos of only the cameras the policy takes), the ``cpu-turn``
+policy trained by stock ``lerobot-train`` with a checkpoint every ``--save-freq`` steps, every checkpoint
+and the MPC evaluated by ``rowturn eval`` on the same held-out seeds, and ``REPORT.md`` with the learning
+curve (``learning_curve.png``), the success per initial condition and the final policy's per-phase errors.
 """
 
 from __future__ import annotations
@@ -45,12 +45,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=200,
         help=f"MPC start clips: the first {START_CLIP_STEPS} steps of an episode, for the policy's departure",
     )
-    parser.add_argument(
-        "--cameras",
-        default="none",
-        help="comma-separated cameras whose videos the dataset keeps, or none: the policy then conditions "
-        "on the state and the lidar alone, fast on a CPU (with cameras it also trains a ResNet-18 on them)",
-    )
     parser.add_argument("--steps", type=int, help="training steps (default: the cpu-turn config's)")
     parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
     parser.add_argument(
@@ -73,6 +67,13 @@ def _recipe_config() -> dict[str, Any]:
     return json.loads(policy_config_path(RECIPE).read_text())
 
 
+def _cameras(config: dict[str, Any]) -> list[str]:
+    """The cameras the policy config takes as input (all, if it leaves its inputs to the dataset): the
+    dataset keeps only their videos, since LeRobot decodes every video a dataset holds."""
+    inputs = config["policy"].get("input_features")
+    return [c for c in CAMERAS if inputs is None or f"observation.images.{c}" in inputs]
+
+
 def _check(args: argparse.Namespace) -> None:
     counts = {
         "mpc": args.mpc_episodes,
@@ -89,8 +90,6 @@ def _check(args: argparse.Namespace) -> None:
             )
     if args.eval_episodes < 1:
         raise ValueError("--eval-episodes must be >= 1")
-    if args.cameras != "none" and (unknown := set(args.cameras.split(",")) - set(CAMERAS)):
-        raise ValueError(f"--cameras: unknown camera(s) {sorted(unknown)}; cameras are {list(CAMERAS)}")
     if any(v is not None and v < 1 for v in (args.steps, args.save_freq, args.eval_freq)):
         raise ValueError("--steps, --save-freq and --eval-freq must be >= 1")
 
@@ -194,7 +193,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     convert_argv = [*raw_dirs, "--repo-id", REPO_ID, "--root", str(dataset), "--crash-segments", "drop"]
     if environment_state:
         convert_argv += ["--environment-state", ",".join(environment_state)]
-    convert_argv += ["--cameras", args.cameras]
+    convert_argv += ["--cameras", ",".join(_cameras(config)) or "none"]
     stages["convert"] = stage(
         out, "convert", lambda: run_rowturn("convert", [*convert_argv, "--overwrite", "--no-progress"])
     )
