@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-steps",
         type=int,
         default=None,
-        help="step limit (default: the expert's, "
+        help="step limit (default %(default)s: the expert's, "
         + ", ".join(f"{k} {e.max_steps}" for k, e in EXPERTS.items())
         + ")",
     )
