@@ -576,6 +576,18 @@ def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path
         convert([raw["mpc"]], "local/x", tmp_path / "rear", cameras=["rear"], progress=False)
     _no_leftovers(root)
 
+    lean = tmp_path / "lean"  # and without the info.* labels: what LeRobot looks up per sample shrinks
+    convert([raw["mpc"]], "local/x", lean, cameras=[], extras=False, progress=False)
+    features = json.loads((lean / "meta/info.json").read_text())["features"]
+    assert not [k for k in features if k.startswith("info.")]
+    np.testing.assert_array_equal(
+        np.stack(_columns(_open(lean))["observation.state"]),
+        np.stack(_columns(_open(root))["observation.state"])[: len(_open(lean))],
+    )
+    with pytest.raises(ValueError, match="cannot append with the info.. extras"):
+        convert([raw["teleop"]], "local/x", lean, cameras=[], mode="append", progress=False)
+    _no_leftovers(lean)
+
 
 def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: Path) -> None:
     import inspect

@@ -46,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="comma-separated cameras whose videos to write, or none (a state-only dataset)",
     )
     parser.add_argument(
+        "--no-extras",
+        action="store_true",
+        help="leave out the info.* analysis labels (pose, phase, contacts...): a leaner training dataset",
+    )
+    parser.add_argument(
         "--vcodec", choices=VCODECS, help="video codec (default: h264, or the dataset's own with --append)"
     )
     parser.add_argument("--crf", type=int, help=f"video quality, lower is better (default: {DEFAULT_CRF})")
@@ -79,7 +84,7 @@ def _command_line(args: argparse.Namespace) -> str:
         for k in ("sources", "state", "environment_state", "cameras", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
-    flags = ("only_success", "overwrite", "append", "skip_bad", "push", "private")
+    flags = ("only_success", "no_extras", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
     return shlex.join(parts)
 
@@ -100,6 +105,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         sources=args.sources.split(",") if args.sources else None,
         state=[n.strip() for n in args.state.split(",")] if args.state else None,
         environment_state=_entries(args.environment_state) if args.environment_state else None,
+        extras=not args.no_extras,
         cameras=[] if args.cameras == "none" else [c.strip() for c in args.cameras.split(",") if c.strip()],
         vcodec=args.vcodec,
         crf=args.crf,

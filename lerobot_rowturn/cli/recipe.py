@@ -3,10 +3,11 @@
 Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations, MPC
 demonstrations with DART recovery noise and MPC start clips (turn left, skip one row, both initial
 conditions, with the recipe's state features), one LeRobotDataset (the recipe's environment state features
-as ``observation.environment_state``, the videos of only the cameras the policy takes), the ``cpu-turn``
-policy trained by stock ``lerobot-train`` with a checkpoint every ``--save-freq`` steps, every checkpoint
-and the MPC evaluated by ``rowturn eval`` on the same held-out seeds, and ``REPORT.md`` with the learning
-curve (``learning_curve.png``), the success per initial condition and the final policy's per-phase errors.
+as ``observation.environment_state``, the videos of only the cameras the policy takes, no ``info.*``
+labels), the ``cpu-turn`` policy trained by stock ``lerobot-train`` with a checkpoint every ``--save-freq``
+steps, every checkpoint and the MPC evaluated by ``rowturn eval`` on the same held-out seeds, and
+``REPORT.md`` with the learning curve (``learning_curve.png``), the success per initial condition and the
+final policy's per-phase errors.
 """
 
 from __future__ import annotations
@@ -193,7 +194,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     convert_argv = [*raw_dirs, "--repo-id", REPO_ID, "--root", str(dataset), "--crash-segments", "drop"]
     if environment_state:
         convert_argv += ["--environment-state", ",".join(environment_state)]
-    convert_argv += ["--cameras", ",".join(_cameras(config)) or "none"]
+    convert_argv += ["--cameras", ",".join(_cameras(config)) or "none", "--no-extras"]
     stages["convert"] = stage(
         out, "convert", lambda: run_rowturn("convert", [*convert_argv, "--overwrite", "--no-progress"])
     )
@@ -218,7 +219,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     stages["train"] = stage(out, "train", train)
     evaluate = [*TASK, "--initial-condition", "random", "--episodes", str(args.eval_episodes)]
     evaluate += ["--episode-length", str(args.eval_episode_length)]
-    evaluate += ["--seed", str(args.eval_seed), "--demos", str(dataset)]
+    evaluate += ["--seed", str(args.eval_seed), "--demos", raw_dirs[0]]
     curve = []
     for step, checkpoint in _checkpoints(run_dir, args.eval_freq).items():
         folder = out / "eval" / f"{step:06d}"

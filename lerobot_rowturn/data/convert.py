@@ -160,7 +160,7 @@ def _write(ds: Any, items: Iterable[_Item], skip_bad: bool, command: str, bar: A
             index = ds.meta.total_episodes
             for t in range(a, b):
                 frame = {f"observation.images.{cam}": images[cam][t] for cam in cameras}
-                frame.update({k: v[t] for k, v in cols.items()}, task=task)
+                frame.update({k: v[t] for k, v in cols.items() if k in ds.features}, task=task)
                 ds.add_frame(frame)
             ds.save_episode()
             out.rows.append(_row(ep, index, (a, b), part, len(item.runs), command))
@@ -504,7 +504,8 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
     theirs = {k: v for k, v in _spec(features).items() if k not in DEFAULT_FEATURES}
     state = features.get("observation.state", {}).get("names") or PAPER_STATE_NAMES
     apart = features.get("observation.environment_state", {}).get("names") or ()
-    mine = features_for(video.get("shape", (0, 0, 3)), state, apart, cameras)
+    extras = any(k.startswith("info.") for k in features)
+    mine = features_for(video.get("shape", (0, 0, 3)), state, apart, cameras, extras)
     if "observation.state" not in features or theirs != _spec(mine):
         raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
     encoder = RGBEncoderConfig.from_video_info(video.get("info"))
@@ -531,6 +532,7 @@ def convert(
     state: Sequence[str] | None = None,
     environment_state: Sequence[str] | None = None,
     cameras: Sequence[str] = CAMERAS,
+    extras: bool = True,
     vcodec: str | None = None,
     crf: int | None = None,
     workers: int = 1,
@@ -553,12 +555,14 @@ def convert(
     (``["v", "omega"]``, the paper's). ``environment_state`` names recorded state entries to write as
     ``observation.environment_state`` instead (e.g. the lidar's, for a policy without images; LeRobot's
     diffusion policy conditions on it beside ``observation.state``). ``cameras`` are those whose videos
-    the dataset holds (none: a state-only dataset, which trains without decoding video). ``workers > 1``
-    writes shards in forkserver processes (which exit with this one, even when it is killed) and merges
-    them with LeRobot's ``aggregate_datasets`` (a calling script needs the ``if __name__ == "__main__":``
-    guard). With ``ray`` (an address, or `ray_tasks.LOCAL` for a local Ray of ``workers`` CPUs) the
-    ``workers`` shards are Ray tasks instead, which on a cluster needs ``raw_dirs`` and ``root`` on a
-    shared file system. Returns the run's summary, which lists skipped ``duplicates``.
+    the dataset holds (none: a state-only dataset, which trains without decoding video). Without
+    ``extras`` the dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with
+    every column). ``workers > 1`` writes shards in forkserver processes (which exit with this one, even
+    when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
+    ``if __name__ == "__main__":`` guard). With ``ray`` (an address, or `ray_tasks.LOCAL` for a local Ray
+    of ``workers`` CPUs) the ``workers`` shards are Ray tasks instead, which on a cluster needs
+    ``raw_dirs`` and ``root`` on a shared file system. Returns the run's summary, which lists skipped
+    ``duplicates``.
 
     Raises:
         EpisodeError: a raw episode is bad (unless ``skip_bad``); ``root`` is left untouched.
@@ -579,12 +583,13 @@ def convert(
 
     kept = tuple(state) if state is not None else None
     if append:
-        target = _append_target(root, vcodec, crf, kept, apart, tuple(cameras))
+        target = _append_target(root, vcodec, crf, kept, apart, tuple(cameras), extras)
     else:
         encoder = encoder_config(vcodec or "h264", crf)
         target = _Target(
             encoder, kept is not None, state=kept, environment_state=apart, cameras=tuple(cameras)
         )
+        target.extras = extras
     seen = {_identity(row) for row in target.old_rows}
     scan, target.fps, target.shape, target.state = _scan(
         raw_dirs,
@@ -689,6 +694,7 @@ class _Target:
     environment_state: tuple[str, ...] = ()
     cameras: tuple[str, ...] = CAMERAS
     old_rows: list[dict[str, Any]] = field(default_factory=list)
+    extras: bool = True
 
 
 def _append_target(
@@ -698,9 +704,10 @@ def _append_target(
     state: tuple[str, ...] | None,
     environment_state: tuple[str, ...],
     cameras: tuple[str, ...],
+    extras: bool,
 ) -> _Target:
     """The `_Target` of the dataset at ``root`` to append to; ``state``, if named, must be its state,
-    ``environment_state`` its environment state and ``cameras`` its cameras."""
+    ``environment_state`` its environment state, ``cameras`` its cameras, ``extras`` whether it has them."""
     info, encoder, old_rows = _existing(root, vcodec, crf)
     names = tuple(info["features"]["observation.state"]["names"])
     if state is not None and state != names:
@@ -714,8 +721,11 @@ def _append_target(
     have = tuple(dataset_cameras(info["features"]))
     if cameras != have:
         raise ValueError(f"cannot append cameras {list(cameras)} to {root}, whose cameras are {list(have)}")
+    if extras != any(k.startswith("info.") for k in info["features"]):
+        which = ("with", "none") if extras else ("without", "them")
+        raise ValueError(f"cannot append {which[0]} the info.* extras to {root}, which has {which[1]}")
     shape = tuple(info["features"][f"observation.images.{have[0]}"]["shape"]) if have else None
-    return _Target(encoder, state is not None, info["fps"], shape, names, apart, have, old_rows)
+    return _Target(encoder, state is not None, info["fps"], shape, names, apart, have, old_rows, extras)
 
 
 def _write_dataset(
@@ -735,7 +745,9 @@ def _write_dataset(
     from tqdm import tqdm
 
     assert target.fps is not None and target.shape is not None and target.state is not None
-    features = features_for(target.shape, target.state, target.environment_state, target.cameras)
+    features = features_for(
+        target.shape, target.state, target.environment_state, target.cameras, target.extras
+    )
     total = sum(b - a for it in items for a, b in it.runs)
     queue = max(b - a for it in items for a, b in it.runs) + 1
     work = _hidden(root, "tmp")

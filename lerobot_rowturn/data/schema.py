@@ -53,9 +53,11 @@ def features_for(
     state: Sequence[str] = PAPER_STATE_NAMES,
     environment_state: Sequence[str] = (),
     cameras: Sequence[str] = CAMERAS,
+    extras: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), a state named
-    ``state`` and, if any, an environment state named ``environment_state``."""
+    ``state``, if any an environment state named ``environment_state``, and with ``extras`` the
+    `EXTRAS`."""
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
         f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
@@ -70,7 +72,7 @@ def features_for(
             "names": list(environment_state),
         }
     feats["action"] = {"dtype": "float32", "shape": (2,), "names": VW}
-    for name, dtype, size, names, _ in EXTRAS.values():
+    for name, dtype, size, names, _ in EXTRAS.values() if extras else ():
         feats[name] = {"dtype": dtype, "shape": (size,), "names": names}
     return feats
 
