@@ -587,9 +587,13 @@ def convert(
     else:
         encoder = encoder_config(vcodec or "h264", crf)
         target = _Target(
-            encoder, kept is not None, state=kept, environment_state=apart, cameras=tuple(cameras)
+            encoder,
+            kept is not None,
+            state=kept,
+            environment_state=apart,
+            cameras=tuple(cameras),
+            extras=extras,
         )
-        target.extras = extras
     seen = {_identity(row) for row in target.old_rows}
     scan, target.fps, target.shape, target.state = _scan(
         raw_dirs,
