@@ -8,8 +8,8 @@ import platform
 import sys
 import time
 
-BENCHMARKS: dict[str, list[str] | None] = {  # module -> its argv (None: a main() without arguments)
-    "bench_env": None,
+BENCHMARKS: dict[str, list[str]] = {  # module -> its argv
+    "bench_env": [],
     "bench_mpc": ["--episodes", "4", "--collect", "10"],
     "bench_convert": [],
     "bench_import": [],
@@ -26,9 +26,8 @@ def main(names: list[str]) -> dict:
     for name in names or BENCHMARKS:
         print(f"== {name}", flush=True)
         start = time.perf_counter()
-        argv = BENCHMARKS[name]
         module = importlib.import_module(f"benchmarks.{name}")
-        figures[name] = module.main() if argv is None else module.main(argv)
+        figures[name] = module.main(BENCHMARKS[name])
         print(f"   ({time.perf_counter() - start:.0f} s)", flush=True)
     print(json.dumps(figures))
     return figures

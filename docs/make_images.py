@@ -44,7 +44,7 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
 
 
 def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 12, steps: int = 60) -> dict:
-    """Full-detail corn against `world.CornDetail` at each of ``distances``, on the same seeds and commands
+    """Full-detail corn against `world.CornPieces`' level of detail at each of ``distances``, on the same seeds and commands
     (the detail changes no physics, so all envs drive the same path); camera noise off so that only the
     corn differs. The picture shows the first three fields at the third distance."""
     full = CornRowTurnEnv(camera_noise=False)
@@ -62,10 +62,7 @@ def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 
             for command in commands:
                 obs, *_ = env.step(command)
                 frames.append(_views(obs))
-                detail = env.world.corn_detail
-                drawn.append(
-                    detail.triangles(env.world.model) if detail else env.world.model.mesh_facenum.sum()
-                )
+                drawn.append(env.world.corn.triangles(env.world.model))
             return np.stack(frames).astype(np.int16), float(np.mean(drawn))
 
         reference, all_triangles = drive(full)

@@ -11,6 +11,10 @@ import os
 
 # Headless rendering by default (EGL works on GPUs and on Mesa's CPU renderer); set MUJOCO_GL to override.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Mesa's CPU renderer (llvmpipe) rasterises in the calling thread: its worker threads cost more than they
+# save on camera images this small (1.2-1.5x the step rate at 96x128, the same at 240x320 for 1.35x less
+# CPU; benchmarks/README.md). Read when the GL library starts, so before the first render; GPUs ignore it.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 from gymnasium.envs.registration import register, registry  # noqa: E402
 

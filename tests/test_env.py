@@ -1,5 +1,9 @@
 """CornRowTurn-v0: registration, gymnasium contract, determinism, task rules through the real simulator."""
 
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -8,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 import lerobot_rowturn
 from lerobot_rowturn.constants import INITIAL_CONDITIONS
 from lerobot_rowturn.sim.env import CornRowTurnEnv
+from lerobot_rowturn.sim.render import CORN_GROUP, in_view
 from lerobot_rowturn.sim.variation import START_POSES
 
 SMALL = {"image_height": 48, "image_width": 64}
@@ -297,8 +302,8 @@ def test_corn_level_of_detail_follows_the_robot_and_changes_no_physics():
         frames.append(np.stack(list(obs["pixels"].values())).astype(int))
     full, lod = envs
     np.testing.assert_array_equal(full.pose, lod.pose)  # drawing is all it changes
-    assert full.world.corn_detail is None
-    detail = lod.world.corn_detail
+    assert full.world.corn.geoms.shape[1] == 1 and full.world.corn.lod_distance is None
+    detail = lod.world.corn
     levels = detail.update(lod.world.model, lod.pose[:2])
     (x, y), b = lod.pose[:2], detail.boxes
     dx = np.maximum(np.maximum(b[:, 0] - x, x - b[:, 1]), 0)
@@ -311,3 +316,57 @@ def test_corn_level_of_detail_follows_the_robot_and_changes_no_physics():
         env.close()
     with pytest.raises(ValueError, match="corn_lod_distance"):
         CornRowTurnEnv(corn_lod_distance=0.0)
+
+
+def test_frustum_culling_changes_no_pixel_and_leaves_out_what_no_camera_sees():
+    envs = [CornRowTurnEnv(camera_noise=False, frustum_culling=c) for c in (True, False)]
+    for seed in (3, 8):
+        observations = [env.reset(seed=seed)[0] for env in envs]
+        for step in range(25):
+            for a, b in zip(
+                observations[0]["pixels"].values(), observations[1]["pixels"].values(), strict=True
+            ):
+                np.testing.assert_array_equal(a, b)
+            observations = [env.step([0.5, 1.2 * np.sin(step / 5)])[0] for env in envs]
+        culled, unculled = envs
+        corn, model, data = culled.world.corn, culled.world.model, culled.data
+        assert (model.geom_group[corn.geoms.ravel()] == CORN_GROUP).all()  # culling leaves no trace
+        seen = [
+            in_view(corn.corners, data.cam_xpos[k], data.cam_xmat[k].reshape(3, 3), model.cam_fovy[k], 4 / 3)
+            for k in range(model.ncam)
+        ]
+        assert 0 < sum(s.sum() for s in seen) < 0.8 * len(seen) * len(corn.corners)
+    for env in envs:
+        env.close()
+
+
+def test_in_view_culls_only_boxes_wholly_outside_the_view():
+    def box(x, y, z, half=0.1):
+        corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+        return np.array([x, y, z]) + half * corners
+
+    # A camera at the origin looking along world +x (its right: -y, up: +z, backwards: -x), 90 x 74 deg.
+    mat = np.column_stack([[0, -1, 0], [0, 0, 1], [-1, 0, 0]]).astype(float)
+    boxes = np.stack(
+        [
+            box(3, 0, 0),  # ahead
+            box(-3, 0, 0),  # behind
+            box(3, 4, 0),  # left of the view
+            box(3, 3.05, 0),  # across its left edge (half-width 3 m at 3 m)
+            box(3, 0, 3),  # above
+            box(0, 0, 0, half=1.0),  # around the camera
+        ]
+    )
+    fovy = np.rad2deg(2 * np.arctan(np.tan(np.pi / 4) * 3 / 4))
+    seen = in_view(boxes, np.zeros(3), mat, fovy, 4 / 3)
+    np.testing.assert_array_equal(seen, [True, False, False, True, False, True])
+
+
+@pytest.mark.parametrize(("preset", "expected"), [(None, "0"), ("2", "2")])
+def test_llvmpipe_rasterises_in_the_calling_thread_unless_told_otherwise(preset, expected):
+    env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
+    if preset is not None:
+        env["LP_NUM_THREADS"] = preset
+    code = "import os, lerobot_rowturn; print(os.environ['LP_NUM_THREADS'])"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == expected

@@ -124,8 +124,9 @@ class CornRowTurnEnv(gym.Env):
     (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
     widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
     ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``; ``corn_lod_distance``
-    (m: draw the corn farther than this from the robot with coarser leaves, `world.CornDetail`; None, the
-    default: full detail everywhere).
+    (m: draw the corn farther than this from the robot with coarser leaves, `world.CornPieces`; None, the
+    default: full detail everywhere); ``frustum_culling`` (default True: each camera draws only the corn
+    pieces that may be in its view, which changes no pixel and saves rendering time).
     ``reset(options=...)`` accepts ``direction``, ``rows_to_skip``, ``start_lane`` and
     ``initial_condition`` for that episode.
     """
@@ -151,6 +152,7 @@ class CornRowTurnEnv(gym.Env):
         render_mode: str | None = None,
         render_birdseye: bool = True,
         corn_lod_distance: float | None = None,
+        frustum_culling: bool = True,
         **field_params: Any,
     ) -> None:
         self.field_config = make_field_config(preset, **field_params)
@@ -180,6 +182,7 @@ class CornRowTurnEnv(gym.Env):
         if corn_lod_distance is not None and not corn_lod_distance > 0:
             raise ValueError(f"corn_lod_distance must be > 0 (m) or None, got {corn_lod_distance}")
         self.corn_lod_distance = corn_lod_distance
+        self.frustum_culling = frustum_culling
         self.state_features = _state_features(state_features)
         self.state_names = state_names(self.state_features)
         self.metadata = {**self.metadata, "render_fps": control_hz}
@@ -449,15 +452,19 @@ class CornRowTurnEnv(gym.Env):
         if not d.ncon:
             return False
         ids = d.contact.geom[: d.ncon].ravel() - self.world.plant_geom0
-        touching = np.unique(ids[(ids >= 0) & (ids < n)])
+        ids = ids[(ids >= 0) & (ids < n)]
+        if not len(ids):  # the usual case: only the wheels touch the ground
+            return False
+        touching = np.unique(ids)
         self._contacts += int(np.sum(d.time - self._last_touch[touching] > CONTACT_GAP_S))
         self._last_touch[touching] = d.time
         return bool(len(touching))
 
     def _observation(self) -> dict[str, Any]:
-        if self.world.corn_detail is not None:
-            self.world.corn_detail.update(self.world.model, self.data.qpos[:2])
-        images = self._camera_rig().render(self.world.model, self.data)
+        corn = self.world.corn
+        corn.update(self.world.model, self.data.qpos[:2])
+        cullable = (corn.geoms.ravel(), corn.corners) if self.frustum_culling else None
+        images = self._camera_rig().render(self.world.model, self.data, cullable)
         self._images = images
         rng = self.np_random
         if self.camera_noise:

@@ -1,7 +1,9 @@
 """Offscreen rendering of the robot's three cameras (and a bird's-eye view) with one GL context.
 
-The scene is updated once per frame and the three cameras are drawn side by side into one offscreen
-buffer that is read back once, which is cheaper on a CPU renderer than three `mujoco.Renderer` calls.
+The three cameras are drawn side by side into one offscreen buffer that is read back once, which is
+cheaper on a CPU renderer than three `mujoco.Renderer` calls. Static geoms given with their bounding boxes
+(the corn's mesh pieces) are left out of a camera's scene when their box is wholly outside its view, which
+changes no pixel and saves a CPU renderer the vertex work of the field behind and beside each camera.
 The GL context is created on first use (so envs can be built in a parent process and used in
 forkserver workers) and the MuJoCo render context is rebuilt whenever the model changes (every reset).
 """
@@ -18,9 +20,29 @@ import numpy as np
 CORN_GROUP = 1
 """Geom group of the corn meshes, hidden from above so the robot under the canopy stays visible."""
 UNUSED_DETAIL_GROUP = 4
-"""Geom group of the corn meshes at the detail levels not drawn now (`world.CornDetail`)."""
+"""Geom group of the corn meshes at the detail levels not drawn now (`world.CornPieces`), and of those
+out of the view of the camera being drawn."""
 HIDDEN_GROUPS = (3, UNUSED_DETAIL_GROUP)
 """Geom groups never drawn: colliders, unused detail levels."""
+
+
+def in_view(
+    corners: np.ndarray, pos: np.ndarray, mat: np.ndarray, fovy_deg: float, aspect: float
+) -> np.ndarray:
+    """Which boxes, (k, 8, 3) world corners, a camera at ``pos`` with axes ``mat`` (3x3, columns: right, up,
+    backwards; MuJoCo's) may see: False only for a box wholly outside one side of its view."""
+    p = (corners - pos) @ mat  # camera coordinates
+    depth = -p[..., 2]
+    half_y = np.tan(np.deg2rad(fovy_deg) / 2) * depth
+    half_x = aspect * half_y
+    outside = (
+        (depth <= 0).all(1)
+        | (p[..., 0] > half_x).all(1)
+        | (p[..., 0] < -half_x).all(1)
+        | (p[..., 1] > half_y).all(1)
+        | (p[..., 1] < -half_y).all(1)
+    )
+    return ~outside
 
 
 def _gl_context(width: int, height: int):
@@ -68,17 +90,37 @@ class CameraRig:
                 raise ValueError(f"model has no camera named {name!r}")
         self._model = model
 
-    def render(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-        """All cameras, as (n_cameras, H, W, 3) uint8."""
+    def render(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        cullable: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """All cameras, as (n_cameras, H, W, 3) uint8; ``cullable``: (geom ids, (k, 8, 3) world corners of
+        their bounding boxes) of static geoms to leave out of the cameras that cannot see them."""
         self._bind(model)
         h, w, n = self.height, self.width, len(self.cameras)
-        mujoco.mjv_updateScene(
-            model, data, self._option, None, self._cams[0], mujoco.mjtCatBit.mjCAT_ALL, self._scene
-        )
+        scene = self._scene
         for i, cam in enumerate(self._cams):
-            if i:
-                mujoco.mjv_updateCamera(model, data, cam, self._scene)
-            mujoco.mjr_render(mujoco.MjrRect(i * w, 0, w, h), self._scene, self._ctx)
+            groups = None
+            if cullable is not None:
+                ids, corners = cullable
+                groups = model.geom_group[ids]
+                k = cam.fixedcamid
+                seen = in_view(
+                    corners, data.cam_xpos[k], data.cam_xmat[k].reshape(3, 3), model.cam_fovy[k], w / h
+                )
+                model.geom_group[ids[~seen]] = UNUSED_DETAIL_GROUP
+            mujoco.mjv_updateScene(model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, scene)
+            if groups is not None:
+                model.geom_group[cullable[0]] = groups
+            # The headlight shines from the first camera in every view, as it always has here.
+            if i == 0:
+                lights = [(light.pos.copy(), light.dir.copy()) for light in scene.lights[: scene.nlight]]
+            else:
+                for light, (pos, direction) in zip(scene.lights[: scene.nlight], lights, strict=True):
+                    light.pos[:], light.dir[:] = pos, direction
+            mujoco.mjr_render(mujoco.MjrRect(i * w, 0, w, h), scene, self._ctx)
         if self._buffer.size != h * n * w * 3:
             self._buffer = np.empty((h, n * w, 3), np.uint8)
         mujoco.mjr_readPixels(self._buffer, None, mujoco.MjrRect(0, 0, n * w, h), self._ctx)

@@ -1,11 +1,13 @@
 """Builds the MuJoCo world for one generated field: scene + robot MJCF, ground, corn meshes, stalk colliders.
 
-Rendering on a CPU is bound by draw calls and triangles, so each row's plants are merged into one visual
-mesh; with a level of detail (``lod_distance``), into pieces of `PIECE_LENGTH` along the row, each at both
-detail levels of `corn.row_meshes`, and `CornDetail` draws the coarse one where a piece is far from the
-robot. Each stalk gets its own invisible capsule collider. Stalks are compliant: their contacts are soft
-springs (`STALK_TIMECONST`), so a stalk yields by a few centimetres like a bending stem and pushes back
-when released, without adding degrees of freedom to the simulation. The visual meshes do not bend.
+Rendering on a CPU is bound by draw calls and triangles, so each row's plants are merged into a few visual
+meshes: pieces of `PIECE_LENGTH` along the row (`CornPieces`), few enough to keep draw calls few and small
+enough for each camera to skip those out of its view (`render.CameraRig`). With a level of detail
+(``lod_distance``) each piece is built at both detail levels of `corn.row_meshes` and the coarse one is
+drawn where a piece is far from the robot. Each stalk gets its own invisible capsule collider. Stalks are
+compliant: their contacts are soft springs (`STALK_TIMECONST`), so a stalk yields by a few centimetres
+like a bending stem and pushes back when released, without adding degrees of freedom to the simulation.
+The visual meshes do not bend.
 """
 
 from __future__ import annotations
@@ -31,28 +33,47 @@ STALK_COLLIDER_HEIGHT = 0.45
 """Stalks collide up to this height (m); the robot is 0.33 m tall."""
 GROUND_MARGIN = 3.0
 PIECE_LENGTH = 1.0
-"""Length (m) of a row's corn mesh pieces: short enough for the detail to follow the robot, long enough
-to keep draw calls few."""
+"""Length (m) of a row's corn mesh pieces: short enough for the cameras' culling and the detail to follow
+the robot, long enough to keep draw calls few."""
+_BOX_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
 
 
 @dataclass(frozen=True)
-class CornDetail:
-    """The corn mesh pieces (each a geom per detail level) and which level is drawn."""
+class CornPieces:
+    """The corn's mesh pieces (each a geom per detail level) and, with a level of detail, which is drawn."""
 
     geoms: np.ndarray
     """(pieces, levels) geom ids."""
     boxes: np.ndarray
     """(pieces, 4): x min, x max, y min, y max of each piece's plants."""
-    distance: float
-    """A piece whose nearest plant is farther than this (m) from the robot is drawn coarse."""
+    corners: np.ndarray
+    """(pieces * levels, 8, 3): world corners of each geom's bounding box, in ``geoms.ravel()`` order."""
+    lod_distance: float | None
+    """A piece whose nearest plant is farther than this (m) from the robot is drawn coarse; None: all full."""
+
+    @classmethod
+    def of(
+        cls, model: mujoco.MjModel, geoms: np.ndarray, boxes: np.ndarray, lod_distance: float | None
+    ) -> CornPieces:
+        """The pieces of a compiled ``model``: world-body geoms, so their boxes' corners are fixed."""
+        ids = geoms.ravel()
+        centre, half = model.geom_aabb[ids, :3], model.geom_aabb[ids, 3:]
+        rotation = np.empty((len(ids), 9))
+        for row, quat in zip(rotation, model.geom_quat[ids], strict=True):
+            mujoco.mju_quat2Mat(row, quat)
+        local = centre[:, None] + _BOX_CORNERS * half[:, None]
+        corners = model.geom_pos[ids][:, None] + local @ rotation.reshape(-1, 3, 3).transpose(0, 2, 1)
+        return cls(geoms, boxes, corners, lod_distance)
 
     def update(self, model: mujoco.MjModel, xy: np.ndarray) -> np.ndarray:
         """Draw each piece at the level for its distance from ``xy``; returns the levels."""
+        if self.lod_distance is None:
+            return np.zeros(len(self.geoms), np.int64)
         x, y = float(xy[0]), float(xy[1])
         b = self.boxes
         dx = np.maximum(np.maximum(b[:, 0] - x, x - b[:, 1]), 0.0)
         dy = np.maximum(np.maximum(b[:, 2] - y, y - b[:, 3]), 0.0)
-        levels = (np.hypot(dx, dy) > self.distance).astype(np.int64)
+        levels = (np.hypot(dx, dy) > self.lod_distance).astype(np.int64)
         groups = np.full(self.geoms.shape, UNUSED_DETAIL_GROUP, np.int32)
         groups[np.arange(len(levels)), levels] = CORN_GROUP
         model.geom_group[self.geoms] = groups
@@ -72,8 +93,7 @@ class World:
     field: Field
     plant_geom0: int
     """Geom id of plant 0's collider; plant ``i`` is geom ``plant_geom0 + i``."""
-    corn_detail: CornDetail | None
-    """The corn's level of detail, None at full detail everywhere."""
+    corn: CornPieces
 
 
 def _soil_texture(rng: np.random.Generator, size: int = 256) -> np.ndarray:
@@ -110,11 +130,11 @@ def build_world(
     lod_distance: float | None = None,
 ) -> World:
     """Compile the scene for ``field``; ``image_size`` is the cameras' (height, width); ``lod_distance``
-    (m): draw the corn farther than this from the robot coarse (`CornDetail`)."""
+    (m): draw the corn farther than this from the robot coarse (`CornPieces`)."""
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     _set_cameras(spec, image_size, camera_hfov_deg, birdseye_size)
     soil_rgb = _add_ground(spec, field, rng)
-    pieces = _add_corn(spec, field, rng, pieces=lod_distance is not None)
+    pieces = _add_corn(spec, field, rng, levels=corn.DETAIL_LEVELS if lod_distance is not None else 1)
     _add_stalk_colliders(spec, field)
     model = spec.compile()
     # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
@@ -125,13 +145,11 @@ def build_world(
     plant_geom0 = (
         mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "stalk0") if len(field.plants) else model.ngeom
     )
-    detail = None
-    if lod_distance is not None:
-        names = [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ns] for ns, _ in pieces]
-        geoms = np.array(names, np.int32).reshape(len(pieces), corn.DETAIL_LEVELS)
-        boxes = np.array([box for _, box in pieces], np.float64).reshape(len(pieces), 4)
-        detail = CornDetail(geoms, boxes, lod_distance)
-    return World(model=model, field=field, plant_geom0=plant_geom0, corn_detail=detail)
+    ids = [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names] for names, _ in pieces]
+    geoms = np.array(ids, np.int32).reshape(len(pieces), -1)
+    boxes = np.array([box for _, box in pieces], np.float64).reshape(len(pieces), 4)
+    corn_pieces = CornPieces.of(model, geoms, boxes, lod_distance)
+    return World(model=model, field=field, plant_geom0=plant_geom0, corn=corn_pieces)
 
 
 def _set_cameras(
@@ -199,11 +217,11 @@ def _add_ground(spec: mujoco.MjSpec, field: Field, rng: np.random.Generator) -> 
 
 
 def _add_corn(
-    spec: mujoco.MjSpec, field: Field, rng: np.random.Generator, pieces: bool
+    spec: mujoco.MjSpec, field: Field, rng: np.random.Generator, levels: int
 ) -> list[tuple[list[str], tuple[float, float, float, float]]]:
-    """Each row's plants (each with its own drawn traits) as one mesh, or with ``pieces`` as mesh pieces of
-    `PIECE_LENGTH` at every detail level, level 0 drawn: then returns each piece's geom names by level and
-    its plants' bounding box."""
+    """Each row's plants (each with its own drawn traits) as mesh pieces of `PIECE_LENGTH` at the first
+    ``levels`` detail levels, level 0 drawn; returns each piece's geom names by level and its plants'
+    bounding box."""
     plants = field.plants
     variety = next(v for v in corn.VARIETIES if v.name == field.variety)
     material = corn.add_corn_assets(spec)
@@ -213,17 +231,12 @@ def _add_corn(
         traits = [
             corn.sample_traits(rng, variety, float(plants.height[i]), float(plants.tint[i])) for i in idx
         ]
-        if not pieces:
-            corn.add_mesh_geom(
-                spec, f"corn_row{r}", corn.row_mesh(traits, plants.xy[idx], plants.yaw[idx], rng), material
-            )
-            continue
-        levels = corn.row_meshes(traits, plants.xy[idx], plants.yaw[idx], rng)
+        meshes = corn.row_meshes(traits, plants.xy[idx], plants.yaw[idx], rng, levels)
         piece = np.floor((plants.xy[idx, 0] - plants.xy[:, 0].min()) / PIECE_LENGTH).astype(np.int64)
         for k in np.unique(piece):
             members = np.flatnonzero(piece == k)
-            names = [f"corn_row{r}_piece{k}_detail{level}" for level in range(corn.DETAIL_LEVELS)]
-            for level, (name, (mesh, pid)) in enumerate(zip(names, levels, strict=True)):
+            names = [f"corn_row{r}_piece{k}_detail{level}" for level in range(levels)]
+            for level, (name, (mesh, pid)) in enumerate(zip(names, meshes, strict=True)):
                 corn.add_mesh_geom(spec, name, corn.sub_mesh(mesh, pid, members), material, drawn=level == 0)
             x, y = plants.xy[idx[members], 0], plants.xy[idx[members], 1]
             out.append((names, (x.min(), x.max(), y.min(), y.max())))
