@@ -44,9 +44,9 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
 
 
 def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 12, steps: int = 60) -> dict:
-    """Full-detail corn against `world.CornPieces`' level of detail at each of ``distances``, on the same seeds and commands
-    (the detail changes no physics, so all envs drive the same path); camera noise off so that only the
-    corn differs. The picture shows the first three fields at the third distance."""
+    """Full-detail corn against `world.CornPieces`' level of detail at each of ``distances``, on the same
+    seeds and commands (the detail changes no physics, so all envs drive the same path); camera noise off
+    so that only the corn differs. The picture shows the first three fields at the third distance."""
     full = CornRowTurnEnv(camera_noise=False)
     lods = {d: CornRowTurnEnv(camera_noise=False, corn_lod_distance=d) for d in distances}
     diffs: dict[float, list[np.ndarray]] = {d: [] for d in distances}

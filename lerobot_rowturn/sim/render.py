@@ -101,19 +101,10 @@ class CameraRig:
         self._bind(model)
         h, w, n = self.height, self.width, len(self.cameras)
         scene = self._scene
+        assert scene is not None
+        lights: list[tuple[np.ndarray, np.ndarray]] = []
         for i, cam in enumerate(self._cams):
-            groups = None
-            if cullable is not None:
-                ids, corners = cullable
-                groups = model.geom_group[ids]
-                k = cam.fixedcamid
-                seen = in_view(
-                    corners, data.cam_xpos[k], data.cam_xmat[k].reshape(3, 3), model.cam_fovy[k], w / h
-                )
-                model.geom_group[ids[~seen]] = UNUSED_DETAIL_GROUP
-            mujoco.mjv_updateScene(model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, scene)
-            if groups is not None:
-                model.geom_group[cullable[0]] = groups
+            self._update_scene(model, data, cam, cullable, w / h)
             # The headlight shines from the first camera in every view, as it always has here.
             if i == 0:
                 lights = [(light.pos.copy(), light.dir.copy()) for light in scene.lights[: scene.nlight]]
@@ -125,6 +116,28 @@ class CameraRig:
             self._buffer = np.empty((h, n * w, 3), np.uint8)
         mujoco.mjr_readPixels(self._buffer, None, mujoco.MjrRect(0, 0, n * w, h), self._ctx)
         return self._buffer[::-1].reshape(h, n, w, 3).transpose(1, 0, 2, 3).copy()
+
+    def _update_scene(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        cam: mujoco.MjvCamera,
+        cullable: tuple[np.ndarray, np.ndarray] | None,
+        aspect: float,
+    ) -> None:
+        """The scene as ``cam`` sees it, without the ``cullable`` geoms wholly out of its view."""
+        if cullable is None:
+            mujoco.mjv_updateScene(
+                model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene
+            )
+            return
+        ids, corners = cullable
+        groups = model.geom_group[ids]
+        k = cam.fixedcamid
+        seen = in_view(corners, data.cam_xpos[k], data.cam_xmat[k].reshape(3, 3), model.cam_fovy[k], aspect)
+        model.geom_group[ids[~seen]] = UNUSED_DETAIL_GROUP
+        mujoco.mjv_updateScene(model, data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        model.geom_group[ids] = groups
 
     def render_birdseye(
         self, model: mujoco.MjModel, data: mujoco.MjData, lookat: np.ndarray, distance: float, size: int
