@@ -1,8 +1,11 @@
 """Writes the docs' pictures: ``camera_views`` (the README's: the three camera views and a bird's-eye view,
-in three fields) and ``corn_lod`` (full-detail corn against the distance level of detail, the same seeds
-and poses, with the pixel differences; prints the difference figures over a dozen fields).
+in three fields), ``corn_lod`` (full-detail corn against the distance level of detail, the same seeds
+and poses, with the pixel differences; prints the difference figures over a dozen fields) and
+``env_speed`` (the cameras now against an earlier version's, whose views ``frames`` saved).
 
     python docs/make_images.py [camera_views] [corn_lod]
+    PYTHONPATH=EARLIER_CHECKOUT python docs/make_images.py frames before.npz
+    python docs/make_images.py env_speed before.npz
 """
 
 import json
@@ -43,6 +46,20 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return img
 
 
+def _drive(env: CornRowTurnEnv, seed: int, steps: int) -> tuple[np.ndarray, float]:
+    """The views of ``steps`` fixed commands (0.45 m/s and a slow sine of yaw rate; ``row_end`` on odd
+    seeds) from the reset of ``seed``: (steps + 1, H, 3 W, 3) int16, and the corn triangles drawn a step."""
+    commands = np.column_stack([np.full(steps, 0.45), 0.6 * np.sin(np.arange(steps) / 12)])
+    obs, _ = env.reset(seed=seed, options={"initial_condition": "row_end" if seed % 2 else "in_row"})
+    frames, drawn = [_views(obs)], []
+    for command in commands:
+        obs, *_ = env.step(command)
+        frames.append(_views(obs))
+        corn = getattr(env.world, "corn", None)  # `frames` also runs on versions before `world.CornPieces`
+        drawn.append(corn.triangles(env.world.model) if corn else env.world.model.mesh_facenum.sum())
+    return np.stack(frames).astype(np.int16), float(np.mean(drawn))
+
+
 def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 12, steps: int = 60) -> dict:
     """Full-detail corn against `world.CornPieces`' level of detail at each of ``distances``, on the same
     seeds and commands (the detail changes no physics, so all envs drive the same path); camera noise off
@@ -53,21 +70,9 @@ def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 
     triangles: dict[float, list[float]] = {d: [] for d in distances}
     rows = []
     for seed in range(fields):
-        commands = np.column_stack([np.full(steps, 0.45), 0.6 * np.sin(np.arange(steps) / 12)])
-        options = {"initial_condition": "row_end" if seed % 2 else "in_row"}
-
-        def drive(env: CornRowTurnEnv, seed=seed, options=options, commands=commands) -> tuple:
-            obs, _ = env.reset(seed=seed, options=options)
-            frames, drawn = [_views(obs)], []
-            for command in commands:
-                obs, *_ = env.step(command)
-                frames.append(_views(obs))
-                drawn.append(env.world.corn.triangles(env.world.model))
-            return np.stack(frames).astype(np.int16), float(np.mean(drawn))
-
-        reference, all_triangles = drive(full)
+        reference, all_triangles = _drive(full, seed, steps)
         for d, env in lods.items():
-            frames, drawn = drive(env)
+            frames, drawn = _drive(env, seed, steps)
             diffs[d].append(np.abs(frames - reference))
             triangles[d].append(drawn / all_triangles)
             if d == distances[2] and seed < 3:
@@ -99,6 +104,58 @@ def corn_lod(distances: tuple[float, ...] = (4.0, 3.0, 2.0, 1.5), fields: int = 
     return figures
 
 
+def frames(path: str, fields: int = 12, steps: int = 60) -> None:
+    """Save the views of `_drive` on ``fields`` seeds (camera noise off) to ``path`` (.npz), for
+    `env_speed` to compare with: run it on an earlier checkout to keep that version's images."""
+    env = CornRowTurnEnv(camera_noise=False)
+    np.savez_compressed(path, frames=np.stack([_drive(env, seed, steps)[0] for seed in range(fields)]))
+    env.close()
+
+
+def env_speed(before: str, fields: int = 12, steps: int = 60) -> dict:
+    """The cameras with the frustum culling on against off (the same seeds and commands), and against an
+    earlier version's `frames` in ``before``; the picture shows the earlier version, this one and their
+    difference on the first three fields."""
+    earlier = np.load(before)["frames"].astype(np.int16)
+    culled, unculled = (
+        CornRowTurnEnv(camera_noise=False),
+        CornRowTurnEnv(camera_noise=False, frustum_culling=False),
+    )
+    now = np.stack([_drive(culled, seed, steps)[0] for seed in range(fields)])
+    without = np.stack([_drive(unculled, seed, steps)[0] for seed in range(fields)])
+    culled.close()
+    unculled.close()
+    rows = []
+    for seed in range(3):
+        k = [0, steps // 2, steps][seed]
+        diff = np.clip(4 * np.abs(now[seed, k] - earlier[seed, k]), 0, 255).astype(np.uint8)
+        row = [
+            _label(earlier[seed, k].astype(np.uint8), f"seed {seed}, step {k}: before"),
+            _label(now[seed, k].astype(np.uint8), "now (culled pieces)"),
+            _label(diff, "|difference| x 4"),
+        ]
+        rows.append(np.concatenate(row, axis=1))
+    picture = cv2.resize(np.concatenate(rows, axis=0), None, fx=2, fy=2, interpolation=cv2.INTER_NEAREST)
+    cv2.imwrite(str(OUT / "env_speed.png"), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR))
+    changed = np.abs(now - earlier).max(-1)
+    figures = {
+        "frames": int(now.shape[0] * now.shape[1]),
+        "culled_vs_unculled_pixels_differing": int((now != without).any(-1).sum()),
+        "vs_before_pixels_differing_pct": round(100 * float((changed > 0).mean()), 4),
+        "vs_before_pixels_differing_by_more_than_8_pct": round(100 * float((changed > 8).mean()), 4),
+        "vs_before_most_pixels_differing_in_a_frame": int((changed > 0).sum(axis=(2, 3)).max()),
+        "vs_before_psnr_db": round(
+            10 * np.log10(255**2 / float(np.mean((now - earlier).astype(float) ** 2))), 1
+        ),
+    }
+    print(json.dumps(figures))
+    return figures
+
+
 if __name__ == "__main__":
-    for name in sys.argv[1:] or ["camera_views", "corn_lod"]:
-        {"camera_views": camera_views, "corn_lod": corn_lod}[name]()
+    names = sys.argv[1:] or ["camera_views", "corn_lod"]
+    if names[0] in ("frames", "env_speed"):  # these take a file: frames OUT.npz, env_speed BEFORE.npz
+        {"frames": frames, "env_speed": env_speed}[names[0]](names[1])
+    else:
+        for name in names:
+            {"camera_views": camera_views, "corn_lod": corn_lod}[name]()
