@@ -105,7 +105,7 @@ class CameraRig:
         lights: list[tuple[np.ndarray, np.ndarray]] = []
         for i, cam in enumerate(self._cams):
             self._update_scene(model, data, cam, cullable, w / h)
-            # The headlight shines from the first camera in every view, as it always has here.
+            # The headlight shines from the first camera in every view, as when the scene was updated once.
             if i == 0:
                 lights = [(light.pos.copy(), light.dir.copy()) for light in scene.lights[: scene.nlight]]
             else:

@@ -134,7 +134,8 @@ def build_world(
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
     _set_cameras(spec, image_size, camera_hfov_deg, birdseye_size)
     soil_rgb = _add_ground(spec, field, rng)
-    pieces = _add_corn(spec, field, rng, levels=corn.DETAIL_LEVELS if lod_distance is not None else 1)
+    levels = corn.DETAIL_LEVELS if lod_distance is not None else 1
+    pieces = _add_corn(spec, field, rng, levels)
     _add_stalk_colliders(spec, field)
     model = spec.compile()
     # MuJoCo caches mesh assets process-wide (500 MB by default); procedural meshes are never reused.
@@ -146,7 +147,7 @@ def build_world(
         mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "stalk0") if len(field.plants) else model.ngeom
     )
     ids = [[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names] for names, _ in pieces]
-    geoms = np.array(ids, np.int32).reshape(len(pieces), -1)
+    geoms = np.array(ids, np.int32).reshape(len(pieces), levels)
     boxes = np.array([box for _, box in pieces], np.float64).reshape(len(pieces), 4)
     corn_pieces = CornPieces.of(model, geoms, boxes, lod_distance)
     return World(model=model, field=field, plant_geom0=plant_geom0, corn=corn_pieces)
