@@ -30,6 +30,8 @@ from lerobot_rowturn.sim.robot import wheel_speeds
 
 STEPS = 150
 WARM_UP = 5
+PASSES = 2
+"""Each rate is the best of this many passes over the same episode."""
 FIELDS = 12
 """Default-preset fields (seeds 0..11) the step rate is measured over: their corn differs several-fold."""
 LOD_DISTANCE = 2.0
@@ -54,15 +56,25 @@ def _commands(env: CornRowTurnEnv, seed: int) -> np.ndarray:
     return np.clip(commands, env.action_space.low, env.action_space.high)
 
 
-def env_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
+def _start(env: CornRowTurnEnv, seed: int) -> np.ndarray:
+    """Reset to ``seed`` and step the warm-up commands; returns the commands to time."""
     commands = _commands(env, seed)
     env.reset(seed=seed)
     for a in commands[:WARM_UP]:
         env.step(a)
+    return commands[WARM_UP:]
+
+
+def env_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
+    commands = _start(env, seed)
     t = time.perf_counter()
-    for a in commands[WARM_UP:]:
+    for a in commands:
         env.step(a)  # an episode that ends early keeps stepping its final state: same work per step
     return STEPS / (time.perf_counter() - t)
+
+
+def best_env_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
+    return max(env_steps_per_s(env, seed) for _ in range(PASSES))
 
 
 def bare_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
@@ -70,10 +82,7 @@ def bare_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
     as wheel speeds, `mujoco.mj_step`, and `mujoco.Renderer` on the three cameras."""
     import mujoco  # after lerobot_rowturn, which selects headless EGL
 
-    commands = _commands(env, seed)
-    env.reset(seed=seed)
-    for a in commands[:WARM_UP]:
-        env.step(a)
+    commands = _start(env, seed)
     model, data = env.world.model, env.data
     h, w = env.image_size
     renderer = mujoco.Renderer(model, h, w)
@@ -82,7 +91,7 @@ def bare_steps_per_s(env: CornRowTurnEnv, seed: int) -> float:
         option.geomgroup[group] = 0
     substeps = round(env.control_dt / model.opt.timestep)
     t = time.perf_counter()
-    for v, omega in commands[WARM_UP:]:
+    for v, omega in commands:
         data.ctrl[:] = wheel_speeds(v, omega)
         mujoco.mj_step(model, data, nstep=substeps)
         for cam in CAMERAS:
@@ -102,9 +111,9 @@ def before() -> dict[str, list[float]]:
     """The former configuration's step rates per field (this process's ``LP_NUM_THREADS`` as set)."""
     env = CornRowTurnEnv(frustum_culling=False)
     large = CornRowTurnEnv(image_height=LARGE_IMAGE[0], image_width=LARGE_IMAGE[1], frustum_culling=False)
-    rates = {  # best of two passes, as in `main`
-        "env": [max(env_steps_per_s(env, seed) for _ in range(2)) for seed in range(FIELDS)],
-        "240x320": [max(env_steps_per_s(large, seed) for _ in range(2)) for seed in range(LARGE_FIELDS)],
+    rates = {
+        "env": [best_env_steps_per_s(env, seed) for seed in range(FIELDS)],
+        "240x320": [best_env_steps_per_s(large, seed) for seed in range(LARGE_FIELDS)],
     }
     env.close()
     large.close()
@@ -138,7 +147,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     unculled = CornRowTurnEnv(frustum_culling=False)
     lod = CornRowTurnEnv(corn_lod_distance=LOD_DISTANCE)
     fields = []
-    for seed in range(FIELDS):  # interleaved per field, so that all see the same load; best of two passes
+    for seed in range(FIELDS):  # interleaved per field, so that all see the same load; best of the passes
         passes = [
             {
                 "env": env_steps_per_s(env, seed),
@@ -146,15 +155,15 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
                 "unculled": env_steps_per_s(unculled, seed),
                 "lod": env_steps_per_s(lod, seed),
             }
-            for _ in range(2)
+            for _ in range(PASSES)
         ]
-        fields.append({"seed": seed, "triangles": corn_triangles(env)})
-        fields[-1].update({k: max(p[k] for p in passes) for k in passes[0]})
+        best = {k: max(p[k] for p in passes) for k in passes[0]}
+        fields.append({"seed": seed, "triangles": corn_triangles(env), **best})
     unculled.close()
     lod.close()
     former = _before_in_child()
     large = CornRowTurnEnv(image_height=LARGE_IMAGE[0], image_width=LARGE_IMAGE[1])
-    large_rates = [max(env_steps_per_s(large, seed) for _ in range(2)) for seed in range(LARGE_FIELDS)]
+    large_rates = [best_env_steps_per_s(large, seed) for seed in range(LARGE_FIELDS)]
     large.close()
     env_rates = np.array([f["env"] for f in fields])
     former_rates = np.array(former["env"])
