@@ -1,10 +1,13 @@
-"""Reproduce the CPU recipe from nothing: a stock diffusion policy that turns, and its learning curve.
+"""Reproduce a CPU recipe from nothing: a stock diffusion policy that turns, and its learning curve.
+
+``--config`` picks the recipe: ``cpu-turn`` (state and 2-D lidar, no images) or ``cpu-vision`` (the three
+cameras and proprioceptive state, no lidar and nothing privileged, as the paper's policy sees).
 
 Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations, MPC
 demonstrations with DART recovery noise and MPC start clips (turn left, skip one row, both initial
 conditions, with the recipe's state features), one LeRobotDataset (the recipe's environment state features
 as ``observation.environment_state``, the videos of only the cameras the policy takes, no ``info.*``
-labels), the ``cpu-turn`` policy trained by stock ``lerobot-train`` with a checkpoint every ``--save-freq``
+labels), the config's policy trained by stock ``lerobot-train`` with a checkpoint every ``--save-freq``
 steps, every checkpoint and the MPC evaluated by ``rowturn eval`` on the same held-out seeds, and
 ``REPORT.md`` with the learning curve (``learning_curve.png``), the success per initial condition and the
 final policy's per-phase errors.
@@ -19,20 +22,23 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage, write_report
-from lerobot_rowturn.constants import CAMERAS
+from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE
 
-RECIPE = "cpu-turn"
+RECIPES = {"cpu-turn": 5_000_000, "cpu-vision": 6_000_000}
+"""The bundled recipe configs and the first held-out evaluation seed of each: a recipe's figures come
+from seeds that chose nothing in it."""
 TASK = ["--direction", "left", "--rows-to-skip", "1"]
 TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000, "starts": 400_000}
 """First seed of each demonstration source; held-out evaluation seeds must stay clear of these ranges."""
-EVAL_SEED = 5_000_000
-REPO_ID = "local/rowturn_cpu_turn"
 START_CLIP_STEPS = 30
 """Length of a start clip (3 s at 10 Hz): the departure from rest, which full episodes hold once each."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="folder for every stage and the report")
+    parser.add_argument(
+        "--config", choices=tuple(RECIPES), default="cpu-turn", help="the bundled policy config to train"
+    )
     parser.add_argument("--mpc-episodes", type=int, default=80, help="MPC demonstrations")
     parser.add_argument(
         "--dart-episodes", type=int, default=40, help="MPC demonstrations with DART recovery noise"
@@ -46,14 +52,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=200,
         help=f"MPC start clips: the first {START_CLIP_STEPS} steps of an episode, for the policy's departure",
     )
-    parser.add_argument("--steps", type=int, help="training steps (default: the cpu-turn config's)")
+    parser.add_argument("--steps", type=int, help="training steps (default: the config's)")
     parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
     parser.add_argument(
         "--eval-freq", type=int, help="evaluate the checkpoints every N steps, and the last (default: all)"
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per checkpoint")
     parser.add_argument(
-        "--eval-seed", type=int, default=EVAL_SEED, help="first held-out seed (episode k: seed + k)"
+        "--eval-seed",
+        type=int,
+        help="first held-out seed, episode k: seed + k (default: the config's, "
+        + ", ".join(f"{name} {seed}" for name, seed in RECIPES.items())
+        + ")",
     )
     parser.add_argument(
         "--eval-episode-length", type=int, default=300, help="evaluation steps before the time limit"
@@ -62,10 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="training and policy-evaluation device")
 
 
-def _recipe_config() -> dict[str, Any]:
+def _recipe_config(name: str) -> dict[str, Any]:
     from lerobot_rowturn.plugin.config import policy_config_path
 
-    return json.loads(policy_config_path(RECIPE).read_text())
+    return json.loads(policy_config_path(name).read_text())
 
 
 def _cameras(config: dict[str, Any]) -> list[str]:
@@ -76,6 +86,8 @@ def _cameras(config: dict[str, Any]) -> list[str]:
 
 
 def _check(args: argparse.Namespace) -> None:
+    if args.eval_seed is None:
+        args.eval_seed = RECIPES[args.config]
     counts = {
         "mpc": args.mpc_episodes,
         "dart": args.dart_episodes,
@@ -142,17 +154,22 @@ def learning_curve_figure(curve: list[dict[str, Any]], final: dict[str, Any], pa
 
 
 def _report(
-    out: Path, stages: dict[str, dict[str, Any]], curve: list[dict[str, Any]], config: dict, eval_seed: int
+    out: Path,
+    stages: dict[str, dict[str, Any]],
+    curve: list[dict[str, Any]],
+    config: dict,
+    args: argparse.Namespace,
 ) -> Path:
     final = curve[-1]
     return write_report(
         out,
         "recipe.md",
         stages,
-        recipe=RECIPE,
+        recipe=args.config,
+        cameras=_cameras(config),
         state_features=config["env"]["state_features"],
         environment_state_features=config["env"].get("environment_state_features", []),
-        eval_seed=eval_seed,
+        eval_seed=args.eval_seed,
         curve=curve,
         final=final,
         final_metrics=(out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
@@ -165,7 +182,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    config = _recipe_config()
+    config = _recipe_config(args.config)
+    repo_id = f"local/rowturn_{args.config.replace('-', '_')}"
+    image_size = [
+        str(config["env"].get(f"image_{side}", default))
+        for side, default in zip(("height", "width"), IMAGE_SIZE, strict=True)
+    ]
     steps = args.steps or config["steps"]
     save_freq = args.save_freq or config["save_freq"]
     state = ",".join(config["env"]["state_features"])
@@ -185,13 +207,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         argv = [
             *("--expert", expert, "--episodes", str(n), "--seed", str(TRAIN_SEEDS[name])),
             *("--out", str(raw), "--workers", str(args.workers), "--state-features", state, *TASK, *extra),
+            *("--image-height", image_size[0], "--image-width", image_size[1]),
         ]
         stages[f"collect_{name}"] = stage(
             out, f"collect_{name}", lambda argv=argv: run_rowturn("collect", argv)
         )
         raw_dirs.append(str(raw))
     dataset = out / "dataset"
-    convert_argv = [*raw_dirs, "--repo-id", REPO_ID, "--root", str(dataset), "--crash-segments", "drop"]
+    convert_argv = [*raw_dirs, "--repo-id", repo_id, "--root", str(dataset), "--crash-segments", "drop"]
     if environment_state:
         convert_argv += ["--environment-state", ",".join(environment_state)]
     convert_argv += ["--cameras", ",".join(_cameras(config)) or "none", "--no-extras"]
@@ -203,8 +226,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     run_dir = out / "train"
     flags = [
-        f"--config_path={policy_config_path(RECIPE)}",
-        f"--dataset.repo_id={REPO_ID}",
+        f"--config_path={policy_config_path(args.config)}",
+        f"--dataset.repo_id={repo_id}",
         f"--dataset.root={dataset}",
         "--dataset.video_backend=pyav",
         f"--policy.device={args.device}",
@@ -238,8 +261,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     mpc_metrics = json.loads((out / "eval" / "mpc" / "metrics.json").read_text())["overall"]
     learning_curve_figure(curve, {"policy": final["overall"], "MPC": mpc_metrics}, out / "learning_curve.png")
     (out / "learning_curve.json").write_text(json.dumps(curve, indent=2) + "\n")
-    report = _report(out, stages, curve, config, args.eval_seed)
+    report = _report(out, stages, curve, config, args)
     return {
+        "config": args.config,
         "report": str(report),
         "checkpoint": stages["train"]["checkpoint"],
         "success_rate": final["overall"]["success_rate"],

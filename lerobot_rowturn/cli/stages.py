@@ -117,6 +117,9 @@ def lerobot_train(run_dir: Path, flags: list[str], log: Path, *, resume: bool) -
         shutil.rmtree(run_dir, ignore_errors=True)
         command = [lerobot_train_program(), *flags, f"--output_dir={run_dir}"]
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    # One torch thread unless told otherwise: beside the loader workers a second thread waits at every
+    # operator's barrier for a descheduled core (several times slower on two cores).
+    env.setdefault("OMP_NUM_THREADS", "1")
     with open(log, "a") as f:
         result = subprocess.run(command, env=env, stdout=f, stderr=subprocess.STDOUT, check=False)
     if result.returncode:

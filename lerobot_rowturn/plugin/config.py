@@ -25,13 +25,15 @@ from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS, RA
 from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
 from lerobot_rowturn.sim.env import PAPER_STATE, state_names
 
-POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "paper")
+POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "cpu-vision", "paper")
 
 
 def policy_config_path(name: str) -> Path:
     """A bundled diffusion training config for ``lerobot-train --config_path=...``.
 
-    ``cpu-tiny`` trains a few hundred steps in minutes on two CPU cores; ``paper`` is the GPU recipe.
+    ``cpu-tiny`` trains a few hundred steps in minutes on two CPU cores; ``cpu-turn`` (state and lidar)
+    and ``cpu-vision`` (three cameras and proprioception) are the CPU recipes of ``rowturn recipe``;
+    ``paper`` is the GPU recipe.
     Both still need ``--dataset.repo_id`` (and ``--dataset.root`` for a local dataset).
     """
     if name not in POLICY_CONFIGS:
