@@ -1,12 +1,13 @@
-"""``rowturn recipe`` end to end at toy scale: collection with the recipe's state features, conversion,
-stock ``lerobot-train`` from the ``cpu-turn`` config, every checkpoint through stock ``lerobot-eval``."""
+"""``rowturn recipe`` end to end at toy scale, for each bundled recipe: collection with the recipe's state
+features and image size, conversion, stock ``lerobot-train`` from the recipe's config, every checkpoint
+through stock ``lerobot-eval``."""
 
 import json
 
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.cli.recipe import EVAL_SEED, RECIPE, START_CLIP_STEPS, TRAIN_SEEDS
+from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS
 from lerobot_rowturn.plugin.config import policy_config_path
 from lerobot_rowturn.sim.env import state_names
 
@@ -17,10 +18,12 @@ def _recipe(argv):
 
 
 @pytest.mark.slow
-def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
+@pytest.mark.parametrize("recipe", list(RECIPES))
+def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     out = tmp_path / "recipe"
     argv = [
-        *("--out", str(out), "--mpc-episodes", "2", "--dart-episodes", "1", "--start-episodes", "1"),
+        *("--out", str(out), "--config", recipe),
+        *("--mpc-episodes", "2", "--dart-episodes", "1", "--start-episodes", "1"),
         *("--steps", "3"),
         *("--save-freq", "1", "--eval-freq", "2", "--eval-episodes", "1", "--eval-episode-length", "12"),
         *("--workers", "1"),
@@ -31,16 +34,25 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     train_config = json.loads(
         (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
-    bundled = json.loads(policy_config_path(RECIPE).read_text())["env"]
-    sensed, apart = bundled["state_features"], bundled["environment_state_features"]
-    for key in ("state_features", "environment_state_features"):  # collected, converted, trained with them
-        assert train_config["env"][key] == bundled[key]
+    bundled = json.loads(policy_config_path(recipe).read_text())
+    env = bundled["env"]
+    sensed, apart = env["state_features"], env.get("environment_state_features", [])
+    for key in ("state_features", "environment_state_features", "image_height", "image_width"):
+        if key in env:  # collected, converted, trained with them
+            assert train_config["env"][key] == env[key]
     inputs = train_config["policy"]["input_features"]
+    assert inputs == bundled["policy"]["input_features"]  # the config's inputs, nothing else
     assert inputs["observation.state"]["shape"] == [len(state_names([f for f in sensed if f not in apart]))]
-    assert inputs["observation.environment_state"]["shape"] == [len(state_names(apart))]
+    if apart:
+        assert inputs["observation.environment_state"]["shape"] == [len(state_names(apart))]
+    cameras = sorted(k.removeprefix("observation.images.") for k in inputs if "images" in k)
+    dataset = json.loads((out / "dataset/meta/info.json").read_text())["features"]
+    assert sorted(k.removeprefix("observation.images.") for k in dataset if "images" in k) == cameras
     for source in ("mpc", "dart", "starts"):
         raw = [json.loads(p.read_text()) for p in (out / "raw" / source).glob("*/meta.json")]
         assert raw and all(r["state_names"] == state_names(sensed) for r in raw)
+        if "image_height" in env:
+            assert all(r["image_shape"][:2] == [env["image_height"], env["image_width"]] for r in raw)
     clip = json.loads(next((out / "raw/starts").glob("*/meta.json")).read_text())
     assert clip["outcome"]["steps"] <= START_CLIP_STEPS
     curve = json.loads((out / "learning_curve.json").read_text())
@@ -48,7 +60,7 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path):
     assert not (out / "eval/000001").exists()
     for step in (2, 3):  # each checkpoint ran on the same held-out seed through lerobot-eval
         records = [json.loads(line) for line in (out / f"eval/{step:06d}/episodes.jsonl").open()]
-        assert [r["seed"] for r in records] == [EVAL_SEED]
+        assert [r["seed"] for r in records] == [RECIPES[recipe]]
     report = (out / "REPORT.md").read_text()
     assert "![learning curve](learning_curve.png)" in report and "lerobot-train --config_path=" in report
     assert (out / "learning_curve.png").stat().st_size > 10_000

@@ -17,6 +17,7 @@ from lerobot_rowturn.constants import CAMERAS, STATE_FEATURES
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
 from lerobot_rowturn.data.ray_tasks import add_ray_argument
+from lerobot_rowturn.data.schema import STORAGES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,6 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="leave out the info.* analysis labels (pose, phase, contacts...): a leaner training dataset",
     )
     parser.add_argument(
+        "--storage",
+        choices=STORAGES,
+        default="video",
+        help="how a new dataset keeps camera frames: MP4 videos, or PNG images in its parquet files "
+        "(larger, but decoded once: much cheaper per training sample on a CPU)",
+    )
+    parser.add_argument(
         "--vcodec", choices=VCODECS, help="video codec (default: h264, or the dataset's own with --append)"
     )
     parser.add_argument("--crf", type=int, help=f"video quality, lower is better (default: {DEFAULT_CRF})")
@@ -81,7 +89,7 @@ def _command_line(args: argparse.Namespace) -> str:
     ]
     parts += [
         f"--{k.replace('_', '-')}={getattr(args, k)}"
-        for k in ("sources", "state", "environment_state", "cameras", "vcodec", "crf", "ray")
+        for k in ("sources", "state", "environment_state", "cameras", "storage", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
     flags = ("only_success", "no_extras", "overwrite", "append", "skip_bad", "push", "private")
@@ -106,6 +114,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         state=[n.strip() for n in args.state.split(",")] if args.state else None,
         environment_state=_entries(args.environment_state) if args.environment_state else None,
         extras=not args.no_extras,
+        storage=args.storage,
         cameras=[] if args.cameras == "none" else [c.strip() for c in args.cameras.split(",") if c.strip()],
         vcodec=args.vcodec,
         crf=args.crf,

@@ -31,6 +31,7 @@ STAGES = {
     "push-env": "lerobot_rowturn.cli.push_env",
     "eval": "lerobot_rowturn.cli.evaluate",
     "compare": "lerobot_rowturn.cli.compare",
+    "attention": "lerobot_rowturn.cli.attention",
     "quickstart": "lerobot_rowturn.cli.quickstart",
     "recipe": "lerobot_rowturn.cli.recipe",
 }

@@ -45,7 +45,15 @@ from lerobot_rowturn.data.episodes import (
     read_episode,
     state_names,
 )
-from lerobot_rowturn.data.schema import EXTRAS, ROBOT_TYPE, SIDECAR, dataset_cameras, features_for
+from lerobot_rowturn.data.schema import (
+    EXTRAS,
+    ROBOT_TYPE,
+    SIDECAR,
+    STORAGES,
+    dataset_cameras,
+    dataset_storage,
+    features_for,
+)
 
 VCODECS = ("h264", "libsvtav1")
 DEFAULT_CRF = {"h264": 23, "libsvtav1": 30}
@@ -187,7 +195,8 @@ def encoder_config(vcodec: str = "h264", crf: int | None = None) -> Any:
 
 
 def create_dataset(root: Path, repo_id: str, fps: int, features: dict, encoder: Any, queue: int) -> Any:
-    """A new LeRobotDataset at ``root`` that streams video through ``encoder``, ``queue`` frames deep."""
+    """A new LeRobotDataset at ``root`` that streams video (if its ``features`` have any) through
+    ``encoder``, ``queue`` frames deep."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     return LeRobotDataset.create(
@@ -196,6 +205,7 @@ def create_dataset(root: Path, repo_id: str, fps: int, features: dict, encoder: 
         features,
         root=root,
         robot_type=ROBOT_TYPE,
+        use_videos=any(f["dtype"] == "video" for f in features.values()),
         video_backend="pyav",
         rgb_encoder=encoder,
         streaming_encoding=True,
@@ -505,7 +515,9 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
     state = features.get("observation.state", {}).get("names") or PAPER_STATE_NAMES
     apart = features.get("observation.environment_state", {}).get("names") or ()
     extras = any(k.startswith("info.") for k in features)
-    mine = features_for(video.get("shape", (0, 0, 3)), state, apart, cameras, extras)
+    mine = features_for(
+        video.get("shape", (0, 0, 3)), state, apart, cameras, extras, dataset_storage(features)
+    )
     if "observation.state" not in features or theirs != _spec(mine):
         raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
     encoder = RGBEncoderConfig.from_video_info(video.get("info"))
@@ -533,6 +545,7 @@ def convert(
     environment_state: Sequence[str] | None = None,
     cameras: Sequence[str] = CAMERAS,
     extras: bool = True,
+    storage: str = "video",
     vcodec: str | None = None,
     crf: int | None = None,
     workers: int = 1,
@@ -557,7 +570,9 @@ def convert(
     diffusion policy conditions on it beside ``observation.state``). ``cameras`` are those whose videos
     the dataset holds (none: a state-only dataset, which trains without decoding video). Without
     ``extras`` the dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with
-    every column). ``workers > 1`` writes shards in forkserver processes (which exit with this one, even
+    every column). ``storage`` is how a new dataset keeps camera frames (`schema.STORAGES`: ``video``, or
+    ``image`` to decode once here rather than per training sample); an append keeps the dataset's own.
+    ``workers > 1`` writes shards in forkserver processes (which exit with this one, even
     when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
     ``if __name__ == "__main__":`` guard). With ``ray`` (an address, or `ray_tasks.LOCAL` for a local Ray
     of ``workers`` CPUs) the ``workers`` shards are Ray tasks instead, which on a cluster needs
@@ -574,6 +589,8 @@ def convert(
     _check_options(crash_segments, sources, state, apart, workers)
     if unknown := [c for c in cameras if c not in CAMERAS]:
         raise ValueError(f"unknown camera(s) {unknown}; cameras are {list(CAMERAS)}")
+    if storage not in STORAGES:
+        raise ValueError(f"unknown image storage {storage!r}; choose one of {list(STORAGES)}")
     root = Path(root).absolute()
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
@@ -593,6 +610,7 @@ def convert(
             environment_state=apart,
             cameras=tuple(cameras),
             extras=extras,
+            storage=storage,
         )
     seen = {_identity(row) for row in target.old_rows}
     scan, target.fps, target.shape, target.state = _scan(
@@ -627,6 +645,7 @@ def convert(
         "mode": "append" if append else mode,
         "workers": workers,
         "ray": ray,
+        "storage": target.storage,
         "vcodec": target.encoder.vcodec,
         "crf": target.encoder.crf,
     }
@@ -699,6 +718,7 @@ class _Target:
     cameras: tuple[str, ...] = CAMERAS
     old_rows: list[dict[str, Any]] = field(default_factory=list)
     extras: bool = True
+    storage: str = "video"
 
 
 def _append_target(
@@ -729,7 +749,10 @@ def _append_target(
         which = ("with", "none") if extras else ("without", "them")
         raise ValueError(f"cannot append {which[0]} the info.* extras to {root}, which has {which[1]}")
     shape = tuple(info["features"][f"observation.images.{have[0]}"]["shape"]) if have else None
-    return _Target(encoder, state is not None, info["fps"], shape, names, apart, have, old_rows, extras)
+    storage = dataset_storage(info["features"])
+    return _Target(
+        encoder, state is not None, info["fps"], shape, names, apart, have, old_rows, extras, storage
+    )
 
 
 def _write_dataset(
@@ -750,7 +773,7 @@ def _write_dataset(
 
     assert target.fps is not None and target.shape is not None and target.state is not None
     features = features_for(
-        target.shape, target.state, target.environment_state, target.cameras, target.extras
+        target.shape, target.state, target.environment_state, target.cameras, target.extras, target.storage
     )
     total = sum(b - a for it in items for a, b in it.runs)
     queue = max(b - a for it in items for a, b in it.runs) + 1

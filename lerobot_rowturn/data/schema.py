@@ -48,19 +48,27 @@ MAIN_FEATURES = {
 }
 
 
+STORAGES = ("video", "image")
+"""How a dataset stores camera frames: MP4 videos (small; decoded per training sample) or PNG images in
+its parquet files (larger; decoded in well under a millisecond, the CPU training choice)."""
+
+
 def features_for(
     image_shape: Sequence[int],
     state: Sequence[str] = PAPER_STATE_NAMES,
     environment_state: Sequence[str] = (),
     cameras: Sequence[str] = CAMERAS,
     extras: bool = True,
+    storage: str = "video",
 ) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), a state named
-    ``state``, if any an environment state named ``environment_state``, and with ``extras`` the
-    `EXTRAS`."""
+    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3) stored as
+    ``storage`` (`STORAGES`), a state named ``state``, if any an environment state named
+    ``environment_state``, and with ``extras`` the `EXTRAS`."""
+    if storage not in STORAGES:
+        raise ValueError(f"unknown image storage {storage!r}; choose one of {list(STORAGES)}")
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
-        f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
+        f"observation.images.{cam}": {"dtype": storage, "shape": shape, "names": VIDEO_NAMES}
         for cam in CAMERAS
         if cam in cameras
     }
@@ -78,5 +86,11 @@ def features_for(
 
 
 def dataset_cameras(features: dict[str, Any]) -> list[str]:
-    """The cameras whose videos a dataset with these ``features`` holds, in `CAMERAS` order."""
+    """The cameras whose frames a dataset with these ``features`` holds, in `CAMERAS` order."""
     return [cam for cam in CAMERAS if f"observation.images.{cam}" in features]
+
+
+def dataset_storage(features: dict[str, Any]) -> str:
+    """How a dataset with these ``features`` stores its camera frames (`STORAGES`; video if it has none)."""
+    cameras = dataset_cameras(features)
+    return features[f"observation.images.{cameras[0]}"]["dtype"] if cameras else "video"
