@@ -37,14 +37,15 @@ STAGES = {
 
 
 def add_stage(sub: Any, name: str) -> None:
-    """Add stage ``name`` to the subparsers ``sub``, its module's docstring as its help."""
+    """Add stage ``name`` to the subparsers ``sub``, its module's docstring as its help (argparse expands
+    ``%`` in a help string, so a literal one is doubled)."""
     if importlib.util.find_spec(STAGES[name]) is None:
         return
     module = importlib.import_module(STAGES[name])
     doc = (module.__doc__ or "").strip()
     p = sub.add_parser(
         name,
-        help=doc.splitlines()[0] if doc else None,
+        help=doc.splitlines()[0].replace("%", "%%") if doc else None,
         description=doc,
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
