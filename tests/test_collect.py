@@ -145,6 +145,15 @@ def test_damaged_episodes_on_disk_are_moved_aside_and_collected_again(collected,
         assert np.array_equal(episode.steps["action"], original[name].steps["action"])
 
 
+def test_a_full_disk_stops_with_a_clear_error_and_leaves_nothing(full_disk, capsys):
+    out = full_disk / "raw"
+    argv = ["collect", "--out", str(out), "--episodes", "2", "--workers", "1", "--max-steps", "60", *OPTIONS]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "rowturn collect: error: " in err and "No space left on device" in err and "Traceback" not in err
+    assert list(out.iterdir()) == []
+
+
 FFMPEG_LOG = ("[libx264 @", "Auto-inserting", "moov atom")
 
 

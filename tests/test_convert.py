@@ -343,7 +343,7 @@ def test_overwrite_and_append_only_touch_a_converted_dataset(raw: dict[str, Path
         (notes, raws / "teleop", "it is not a dataset made by rowturn convert"),
         (raws / "teleop", raws / "teleop", "it holds the raw episodes in"),
         (raws, Path(os.path.relpath(raws / "teleop")), "it holds the raw episodes in"),
-        (ds, raws / "teleop", r"it holds \['notes.txt'\], which are not part of a dataset"),
+        (ds, raws / "teleop", r"it holds \['notes.txt'\], which rowturn convert did not write"),
     ]
     for root, source, problem in cases:
         before = _tree(root)
@@ -352,6 +352,50 @@ def test_overwrite_and_append_only_touch_a_converted_dataset(raw: dict[str, Path
                 convert([source], "local/x", root, mode=mode, progress=False)
             assert _tree(root) == before
             _no_leftovers(root)
+
+
+FOREIGN = [
+    "meta/my_notes.txt",
+    "videos/extra_cam_by_user/clip.txt",
+    "data/chunk-000/file-000.parquet.bak",
+    "videos/observation.images.front/chunk-000/notes.txt",
+    "videos/observation.images.top/chunk-000/file-000.mp4",  # a camera the dataset does not have
+    "images/front/frame.png",
+]
+
+
+def test_overwrite_refuses_a_file_the_converter_did_not_write_anywhere(
+    raw: dict[str, Path], tmp_path: Path
+) -> None:
+    ds = tmp_path / "ds"
+    convert([raw["teleop"]], "local/x", ds, progress=False)
+    for name in [*FOREIGN, "meta/link"]:
+        path = ds / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if name == "meta/link":
+            path.symlink_to(tmp_path)
+        else:
+            path.write_text("keep me")
+        before = _tree(ds)
+        for mode, verb in (("overwrite", "overwrite"), ("append", "append to")):
+            with pytest.raises(ValueError, match=rf"refusing to {verb} {ds}: it holds \['{name}'\], which"):
+                convert([raw["mpc"]], "local/x", ds, mode=mode, progress=False)
+            assert _tree(ds) == before and path.is_symlink() == (name == "meta/link")
+            _no_leftovers(ds)
+        path.unlink()
+
+
+def test_a_symlinked_root_is_resolved(raw: dict[str, Path], tmp_path: Path) -> None:
+    """The dataset is replaced where the link points; the link stays a link, and later runs work."""
+    target, link = tmp_path / "store" / "ds", tmp_path / "ds"
+    convert([raw["teleop"]], "local/x", target, progress=False)
+    link.symlink_to(target)
+    for mode, source in (("overwrite", raw["mpc"]), ("append", raw["teleop"])):
+        convert([source], "local/x", link, mode=mode, progress=False)
+        assert link.is_symlink() and link.resolve() == target and not target.is_symlink()
+        _no_leftovers(link)
+        _no_leftovers(target)
+    assert _open(link).meta.total_episodes == 5
 
 
 def test_duplicates_are_skipped_and_listed(raw: dict[str, Path], tmp_path: Path) -> None:
@@ -395,6 +439,20 @@ def test_crf_outside_the_codec_range_is_refused(
     )
     assert list(tmp_path.iterdir()) == []
     assert converter.encoder_config(vcodec, allowed).crf == allowed
+
+
+def test_a_full_disk_stops_with_a_clear_error_and_leaves_nothing(
+    raw: dict[str, Path], full_disk: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from lerobot_rowturn.cli import main
+
+    root = full_disk / "ds"
+    # Which writer finds the disk full first (LeRobot's encoder thread, or pyarrow) varies.
+    argv = ["convert", str(raw["mpc"]), "--repo-id=local/x", f"--root={root}", "--no-progress"]
+    assert main(argv) in (1, 2)
+    err = capsys.readouterr().err
+    assert "rowturn convert: " in err and "No space left on device" in err and "Traceback" not in err
+    assert list(full_disk.iterdir()) == []
 
 
 def _dead_pid() -> int:

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; finished work is kept", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, FileExistsError) as e:
+    except (ValueError, OSError) as e:  # bad input, or a file system's refusal (missing, exists, full)
         print(f"rowturn {args.stage}: error: {e}", file=sys.stderr)
         return 2
     except RuntimeError as e:  # e.g. a failed hub push, whose message is already redacted

@@ -22,7 +22,7 @@ import jinja2
 
 from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
 from lerobot_rowturn.data.episodes import UNKNOWN_INT
-from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR, dataset_cameras
+from lerobot_rowturn.data.schema import CARD, EXTRAS, MAIN_FEATURES, SIDECAR, dataset_cameras
 from lerobot_rowturn.datasets_cards import CARDS_DIR
 from lerobot_rowturn.envs import ROBOT_XML
 
@@ -230,6 +230,6 @@ def render_card(root: Path, repo_id: str) -> str:
 
 def write_card(root: Path, repo_id: str) -> Path:
     """Write the card as ``README.md`` at ``root`` and return its path."""
-    path = Path(root) / "README.md"
+    path = Path(root) / CARD
     path.write_text(render_card(root, repo_id))
     return path

@@ -16,6 +16,7 @@ frames becomes its own dataset episode, so that no episode has a jump in time.
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import json
 import os
@@ -45,7 +46,7 @@ from lerobot_rowturn.data.episodes import (
     read_episode,
     state_names,
 )
-from lerobot_rowturn.data.schema import EXTRAS, ROBOT_TYPE, SIDECAR, dataset_cameras, features_for
+from lerobot_rowturn.data.schema import CARD, EXTRAS, ROBOT_TYPE, SIDECAR, dataset_cameras, features_for
 
 VCODECS = ("h264", "libsvtav1")
 DEFAULT_CRF = {"h264": 23, "libsvtav1": 30}
@@ -55,8 +56,6 @@ CRF_RANGE = {"h264": (0, 51), "libsvtav1": (0, 63)}
 REAL_ROBOT_META = ("bag", "bag_window_s", "topics", "resampling", "unknown")
 """What a real robot's episode (`data.bags`) adds to its sidecar row: where it came from, how it was
 resampled, which step fields it does not know."""
-DATASET_ENTRIES = {"data", "meta", "videos", "images", "README.md"}
-"""What a converted dataset's folder holds: anything else there is not ours to delete."""
 
 
 @dataclass
@@ -205,9 +204,16 @@ def create_dataset(root: Path, repo_id: str, fps: int, features: dict, encoder: 
 
 
 def _finish(ds: Any, ok: bool) -> None:
-    if not ok:
-        ds.clear_episode_buffer()
-    ds.finalize()
+    """Close the writers of ``ds``. After a failed write (not ``ok``) the dataset is thrown away: its
+    buffers are dropped and their errors (a full disk again) give way to the first, and no episode
+    metadata is left buffered, which LeRobot would write out on garbage collection, after the clean-up."""
+    if ok:
+        ds.finalize()
+        return
+    ds.clear_episode_buffer()
+    with contextlib.suppress(Exception):
+        ds.finalize()
+    ds.meta._metadata_buffer.clear()
 
 
 def _shard(
@@ -366,19 +372,59 @@ def _remove_stale(root: Path) -> None:
             shutil.rmtree(path)
 
 
+def _placeholders(template: str, video_keys: Sequence[str]) -> str:
+    """A LeRobot path ``template`` (``{video_key}``, ``{chunk_index:03d}``...) as a regular expression."""
+    parts = re.split(r"\{(\w+)[^}]*\}", template)
+    for i in range(1, len(parts), 2):
+        parts[i] = f"(?:{'|'.join(map(re.escape, video_keys))})" if parts[i] == "video_key" else r"\d+"
+    parts[::2] = map(re.escape, parts[::2])
+    return "".join(parts)
+
+
+def _foreign_files(root: Path, info: dict[str, Any]) -> list[str]:
+    """The paths inside the dataset ``root`` (whose ``meta/info.json`` is ``info``) of what this converter
+    does not write: anything but LeRobot's metadata, data and video files, the sidecar and the card, such
+    as a user's notes or a link."""
+    from lerobot.datasets.utils import DEFAULT_EPISODES_PATH, DEFAULT_TASKS_PATH, INFO_PATH, STATS_PATH
+
+    videos = [k for k, f in info["features"].items() if f.get("dtype") == "video"]
+    templates = [DEFAULT_EPISODES_PATH, info["data_path"], *([info["video_path"]] if videos else [])]
+    fixed = [INFO_PATH, STATS_PATH, DEFAULT_TASKS_PATH, SIDECAR, CARD]
+    ours = re.compile("|".join([*map(re.escape, fixed), *(_placeholders(t, videos) for t in templates)]))
+    foreign = []
+    for folder, dirs, files in os.walk(root):
+        here = Path(folder)
+        links = [d for d in dirs if (here / d).is_symlink()]  # os.walk lists a link to a folder as a folder
+        for name in [*files, *links]:
+            path = here / name
+            if path.is_symlink() or not ours.fullmatch(path.relative_to(root).as_posix()):
+                foreign.append(path.relative_to(root).as_posix())
+    return sorted(foreign)
+
+
 def _check_replaceable(root: Path, raw_dirs: Sequence[Path | str], action: str) -> None:
     """Refuse to ``action`` (overwrite, append to) ``root`` unless replacing it loses nothing: it must be
-    a dataset this converter wrote (`SIDECAR`), hold only `DATASET_ENTRIES`, and none of ``raw_dirs``."""
+    a LeRobotDataset this converter wrote (`SIDECAR`), hold none of ``raw_dirs`` and no file the converter
+    does not write (`_foreign_files`)."""
     for raw_dir in raw_dirs:
         if Path(raw_dir).resolve().is_relative_to(root.resolve()):
             raise ValueError(f"refusing to {action} {root}: it holds the raw episodes in {raw_dir}")
-    if not (root / "meta" / "info.json").is_file() or not (root / SIDECAR).is_file():
+    info_file = root / "meta" / "info.json"
+    if not info_file.is_file() or not (root / SIDECAR).is_file():
         raise ValueError(
             f"refusing to {action} {root}: it is not a dataset made by rowturn convert"
             f" (meta/info.json or {SIDECAR} is missing)"
         )
-    if others := sorted(p.name for p in root.iterdir() if p.name not in DATASET_ENTRIES):
-        raise ValueError(f"refusing to {action} {root}: it holds {others}, which are not part of a dataset")
+    try:
+        info = json.loads(info_file.read_text())
+        foreign = _foreign_files(root, info)
+    except (json.JSONDecodeError, TypeError, KeyError, AttributeError) as e:
+        raise ValueError(f"refusing to {action} {root}: {info_file} is not a LeRobot dataset's info") from e
+    if foreign:
+        raise ValueError(
+            f"refusing to {action} {root}: it holds {foreign}, which rowturn convert did not write;"
+            " move them out of the dataset first"
+        )
 
 
 def _swap(new: Path, root: Path) -> None:
@@ -574,7 +620,7 @@ def convert(
     _check_options(crash_segments, sources, state, apart, workers)
     if unknown := [c for c in cameras if c not in CAMERAS]:
         raise ValueError(f"unknown camera(s) {unknown}; cameras are {list(CAMERAS)}")
-    root = Path(root).absolute()
+    root = Path(root).resolve()  # a link to a dataset: replace the dataset, keep the link
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
     )

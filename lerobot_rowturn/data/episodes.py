@@ -16,6 +16,7 @@ folder and renamed into place, so an interrupted run leaves only whole episodes.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -119,14 +120,19 @@ class EpisodeWriter:
         self._steps: dict[str, list] = {k: [] for k in STEP_FIELDS}
         self._containers, self._streams = {}, {}
         h, w = image_shape
-        for cam in CAMERAS:
-            container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
-            stream = container.add_stream("libx264", rate=fps)
-            stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
-            # x264's macroblock-tree rate control reads memory it never wrote, so its output would depend
-            # on what the process did before (a worker's second episode); without it the bytes are repeatable.
-            stream.options = {"crf": "17", "preset": "veryfast", "g": "30", "x264-params": "mbtree=0"}
-            self._containers[cam], self._streams[cam] = container, stream
+        try:
+            for cam in CAMERAS:
+                container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
+                self._containers[cam] = container
+                stream = container.add_stream("libx264", rate=fps)
+                stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
+                # x264's macroblock-tree rate control reads memory it never wrote, so its output would depend
+                # on what the process did before (a worker's second episode); without it the bytes repeat.
+                stream.options = {"crf": "17", "preset": "veryfast", "g": "30", "x264-params": "mbtree=0"}
+                self._streams[cam] = stream
+        except BaseException:
+            self.discard()
+            raise
 
     def add(self, images: dict[str, np.ndarray], **step: Any) -> None:
         """Append one frame: the three camera images and every field of `STEP_FIELDS`."""
@@ -168,8 +174,12 @@ class EpisodeWriter:
         return self.final
 
     def discard(self) -> None:
-        """Drop the episode; nothing is left on disk."""
-        self._close_videos()
+        """Drop the episode; nothing is left on disk, even where its videos cannot be finished (a full
+        disk)."""
+        for container in self._containers.values():
+            with contextlib.suppress(av.error.FFmpegError, OSError):
+                container.close()
+        self._containers.clear()
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 

@@ -10,6 +10,8 @@ from lerobot_rowturn.constants import CAMERAS, SEGMENTS
 from lerobot_rowturn.data.episodes import PAPER_STATE_NAMES
 
 SIDECAR = "meta/rowturn_episodes.jsonl"
+CARD = "README.md"
+"""The dataset card (`data.cards`), at the dataset's root as on the Hub."""
 ROBOT_TYPE = "skid_steer"
 VIDEO_NAMES = ["height", "width", "channels"]
 VW = ["v", "omega"]
