@@ -6,6 +6,8 @@ VIEW_ORDER = ("left", "front", "right")
 """The cameras side by side as a person looks through them (`env.render`, the teleop window, docs)."""
 IMAGE_SIZE = (96, 128)
 """Default camera image (height, width) in pixels, in the env, the stages and the LeRobot config."""
+IMAGE_SIZE_RANGE = (16, 1024)
+"""The smallest and largest camera image height or width (pixels) the env renders."""
 DIRECTIONS = ("left", "right")
 INITIAL_CONDITIONS = ("in_row", "row_end")
 """The paper's two start poses: 3.5-4 m inside the start row, or at its end (`sim.variation`)."""

@@ -407,6 +407,40 @@ def test_mapping_errors_name_the_file_and_key(tmp_path: Path) -> None:
         BagMapping.load("nope")
 
 
+@pytest.mark.parametrize(
+    "change, problem",
+    [
+        (
+            {"task__rows_to_skp": 2},
+            r"unknown key \[task\] rows_to_skp; \[task\] keys are \['direction', 'rows_to_skip'\]",
+        ),
+        ({"resample__max_gapp_s": 0.3}, r"unknown key \[resample\] max_gapp_s"),
+        ({"resample__fps": "10"}, r"\[resample\] fps must be an integer, got '10'"),
+        ({"task__rows_to_skip": True}, r"\[task\] rows_to_skip must be an integer, got True"),
+        ({"resample__max_gap_s": "0.1"}, r"\[resample\] max_gap_s must be a number, got '0.1'"),
+        (
+            {"resample__image_size": [0, 0]},
+            r"\[resample\] image_size must be \[height, width\] within 16..1024",
+        ),
+        ({"resample__image_size": [96]}, r"\[resample\] image_size must be \[height, width\]"),
+        ({"resample__image_size": ["96", 128]}, r"\[resample\] image_size must be \[height, width\]"),
+        ({"episodes__marker": None, "episodes__ranges": [[0, "x"]]}, r"\[episodes\] ranges must be"),
+        ({"state__features": "velocity"}, r"\[state\] features must be a list of strings, got 'velocity'"),
+        ({"topics__front": 3}, r"\[topics\] front must be a string, got 3"),
+        ({"resample__camera_hfov_deg": "wide"}, r"\[resample\] camera_hfov_deg must be a number"),
+    ],
+)
+def test_a_mapping_is_checked_against_its_schema(change: dict, problem: str) -> None:
+    with pytest.raises(ValueError, match=f"mapping test mapping: {problem}"):
+        _mapping(**change)
+
+
+def test_a_table_that_is_not_a_table_is_named() -> None:
+    doc = {"topics": dict(TOPICS), "episodes": {"marker": MARKER}, "task": "left"}
+    with pytest.raises(ValueError, match=r"mapping m: \[task\] must be a table"):
+        BagMapping.from_dict(doc, "m")
+
+
 def test_cli_then_convert_with_simulated_episodes(tmp_path: Path, capsys) -> None:
     """Real and simulated episodes in one LeRobotDataset: frames, actions and timing as written, the
     card lists the real source and claims no privileged labels for it."""

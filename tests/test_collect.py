@@ -154,6 +154,46 @@ def test_a_full_disk_stops_with_a_clear_error_and_leaves_nothing(full_disk, caps
     assert list(out.iterdir()) == []
 
 
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+DAMAGE = {
+    "truncated_video": (lambda ep: _truncate(ep / "front.mp4"), "front: camera stream front.mp4 is corrupt"),
+    "null_meta": (lambda ep: (ep / "meta.json").write_text("null"), "meta.json: is not a JSON object"),
+    "no_seed": (
+        lambda ep: (ep / "meta.json").write_text(
+            json.dumps({k: v for k, v in json.loads((ep / "meta.json").read_text()).items() if k != "seed"})
+        ),
+        "meta.json: has seed None, expected 40",
+    ),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGE))
+def test_an_episode_that_does_not_read_back_whole_is_not_counted(collected, tmp_path, capsys, damage):
+    out, _ = collected
+    episode = tmp_path / "mpc-0000040"
+    shutil.copytree(out / episode.name, episode)
+    spoil, message = DAMAGE[damage]
+    spoil(episode)
+    assert collect._stored_outcome(episode, 40) is None
+    assert message in capsys.readouterr().err
+    assert not episode.exists() and (tmp_path / ".damaged-mpc-0000040").is_dir()
+
+
+def test_only_our_temporary_folders_are_removed(tmp_path):
+    from lerobot_rowturn.data.episodes import remove_stale_temporaries
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    ours, notes = tmp_path / f".tmp-mpc-0000001-{dead.pid}-0123abcd", tmp_path / ".tmp-notes"
+    ours.mkdir()
+    notes.mkdir()
+    assert remove_stale_temporaries(tmp_path) == 1
+    assert not ours.exists() and notes.is_dir()
+
+
 FFMPEG_LOG = ("[libx264 @", "Auto-inserting", "moov atom")
 
 

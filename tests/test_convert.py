@@ -618,7 +618,8 @@ def test_environment_state_takes_the_named_entries_out_of_the_state(
 def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path: Path) -> None:
     """``cameras=[]``: a state-only dataset (LeRobot then decodes no video), appendable as such."""
     root = tmp_path / "ds"
-    convert([raw["mpc"]], "local/x", root, cameras=[], progress=False)
+    made = convert([raw["mpc"]], "local/x", root, cameras=[], progress=False)
+    assert made["vcodec"] is None and made["crf"] is None  # no video, so no codec
     info = json.loads((root / "meta/info.json").read_text())
     assert not [k for k in info["features"] if k.startswith("observation.images")]
     assert not (root / "videos").exists()
@@ -628,7 +629,8 @@ def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path
     with pytest.raises(ValueError, match="cannot append cameras \\['front', 'left', 'right'\\]"):
         convert([raw["teleop"]], "local/x", root, mode="append", progress=False)
     before = info["total_episodes"]
-    convert([raw["teleop"]], "local/x", root, cameras=[], mode="append", progress=False)
+    added = convert([raw["teleop"]], "local/x", root, cameras=[], mode="append", progress=False)
+    assert added["vcodec"] is None and added["crf"] is None
     assert json.loads((root / "meta/info.json").read_text())["total_episodes"] > before
     with pytest.raises(ValueError, match="unknown camera"):
         convert([raw["mpc"]], "local/x", tmp_path / "rear", cameras=["rear"], progress=False)

@@ -1,13 +1,13 @@
 """Collect raw demonstration episodes with an expert controller, in parallel workers.
 
 Episode ``k`` uses seed ``seed + k``; an episode already on disk (same source and seed) is skipped and its
-stored outcome counted. One on disk that does not read back whole (`episodes.read_episode`) is moved aside
-to ``.damaged-<episode>`` in ``--out`` (kept, and ignored by ``convert``) and collected again. Each worker
-owns one env, so results do not depend on the number of workers. The options are checked (env, expert)
-before any worker starts. ``--ray`` runs the episodes as Ray tasks instead (one env per Ray worker
-process; a task whose worker dies is retried, and what it left half-written is removed at the end).
-Failed episodes are written too (their outcome says so). The experts are those of
-`lerobot_rowturn.experts.registry`.
+stored outcome counted. One on disk that does not read back whole (`episodes.read_episode`, and every
+video decoded) is moved aside to ``.damaged-<episode>`` in ``--out`` (kept, and ignored by ``convert``)
+and collected again. Each worker owns one env, so results do not depend on the number of workers. The
+options are checked (env, expert) before any worker starts. ``--ray`` runs the episodes as Ray tasks
+instead (one env per Ray worker process; a task whose worker dies is retried, and what it left
+half-written is removed at the end). Failed episodes are written too (their outcome says so). The
+experts are those of `lerobot_rowturn.experts.registry`.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn.cli import options
+from lerobot_rowturn.constants import CAMERAS
 from lerobot_rowturn.data.episodes import EpisodeError, crash_stats, read_episode, remove_stale_temporaries
 from lerobot_rowturn.data.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.data.recording import episode_id
@@ -129,10 +130,17 @@ def check_options(args: argparse.Namespace) -> None:
     EXPERTS[args.expert].factory(args.seed, args)
 
 
-def _stored_outcome(path: Path) -> dict[str, Any] | None:
-    """The outcome of the finished episode at ``path``; None (after moving it aside) if it is damaged."""
+def _stored_outcome(path: Path, seed: int) -> dict[str, Any] | None:
+    """The outcome of the finished episode of ``seed`` at ``path``; None (after moving it aside) if it is
+    damaged: its metadata and steps do not read back, its videos do not decode whole, or it is another
+    seed's."""
     try:
-        meta = read_episode(path).meta
+        episode = read_episode(path)
+        meta = episode.meta
+        if meta.get("seed") != seed:
+            raise EpisodeError(path, "meta.json", f"has seed {meta.get('seed')}, expected {seed}")
+        for camera in CAMERAS:
+            episode.frames(camera)
     except EpisodeError as e:
         aside = path.with_name(f".damaged-{path.name}")
         n = 1
@@ -142,7 +150,7 @@ def _stored_outcome(path: Path) -> dict[str, Any] | None:
         path.rename(aside)
         print(f"rowturn collect: {e}; moved to {aside} and collecting it again", file=sys.stderr)
         return None
-    return {"seed": meta["seed"], **meta["outcome"]}
+    return {"seed": seed, **meta["outcome"]}
 
 
 def summarize(outcomes: list[dict[str, Any]], seconds: float, collected: int, out: Path) -> dict[str, Any]:
@@ -179,7 +187,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         remove_stale_temporaries(out)
     seeds = [args.seed + k for k in range(args.episodes)]
     on_disk = {s: out / episode_id(expert.source, s) for s in seeds}
-    outcomes = {s: _stored_outcome(p) for s, p in on_disk.items() if p.exists()}
+    outcomes = {s: _stored_outcome(p, s) for s, p in on_disk.items() if p.exists()}
     outcomes = {s: o for s, o in outcomes.items() if o is not None}
     todo = [s for s in seeds if s not in outcomes]
     start = time.perf_counter()

@@ -13,6 +13,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from lerobot_rowturn.cli import options
 from lerobot_rowturn.constants import CAMERAS, STATE_FEATURES
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
@@ -21,7 +22,7 @@ from lerobot_rowturn.data.ray_tasks import add_ray_argument
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("raw_dirs", nargs="+", metavar="RAW_DIR", type=Path, help="folders of raw episodes")
-    parser.add_argument("--repo-id", required=True, help="dataset repo id, ORG/NAME")
+    parser.add_argument("--repo-id", required=True, type=options.repo_id, help="dataset repo id, ORG/NAME")
     parser.add_argument("--root", required=True, type=Path, help="where the dataset is written")
     parser.add_argument("--only-success", action="store_true", help="keep successful episodes only")
     parser.add_argument(
@@ -42,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cameras",
+        type=_cameras,
         default=",".join(CAMERAS),
         help="comma-separated cameras whose videos to write, or none (a state-only dataset)",
     )
@@ -81,12 +83,26 @@ def _command_line(args: argparse.Namespace) -> str:
     ]
     parts += [
         f"--{k.replace('_', '-')}={getattr(args, k)}"
-        for k in ("sources", "state", "environment_state", "cameras", "vcodec", "crf", "ray")
+        for k in ("sources", "state", "environment_state", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
+    parts.append(f"--cameras={','.join(args.cameras) or 'none'}")
     flags = ("only_success", "no_extras", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
     return shlex.join(parts)
+
+
+def _cameras(text: str) -> list[str]:
+    """``--cameras``: camera names, or ``none`` for none (an empty list is refused: it would silently mean
+    a state-only dataset)."""
+    if text == "none":
+        return []
+    if not (cameras := [c.strip() for c in text.split(",") if c.strip()]):
+        raise argparse.ArgumentTypeError(
+            f"names no camera (got {text!r}): give some of {','.join(CAMERAS)},"
+            " or none for a state-only dataset"
+        )
+    return cameras
 
 
 def _entries(text: str) -> list[str]:
@@ -106,7 +122,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         state=[n.strip() for n in args.state.split(",")] if args.state else None,
         environment_state=_entries(args.environment_state) if args.environment_state else None,
         extras=not args.no_extras,
-        cameras=[] if args.cameras == "none" else [c.strip() for c in args.cameras.split(",") if c.strip()],
+        cameras=args.cameras,
         vcodec=args.vcodec,
         crf=args.crf,
         workers=args.workers,

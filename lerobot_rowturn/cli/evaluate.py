@@ -83,38 +83,57 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _env_config(
-    args: argparse.Namespace,
-    height: int,
-    width: int,
-    metrics_path: Path | None,
-    state: list[str],
-    environment_state: list[str] | None = None,
-) -> Any:
+def _env_config(args: argparse.Namespace, metrics_path: Path | None) -> Any:
+    """The env to evaluate in: the options' settings; image size and state from the options, else the
+    checkpoint's (a policy) or the defaults (an expert). Checks them all (`CornRowTurnEnvConfig`)."""
     from lerobot_rowturn.plugin.config import CornRowTurnEnvConfig
+    from lerobot_rowturn.sim.env import PAPER_STATE
 
+    (height, width), trained = IMAGE_SIZE, {}
+    if args.policy_path:
+        height, width = _checkpoint_image_size(args.policy_path)
+        trained = _checkpoint_env(args.policy_path)
     return CornRowTurnEnvConfig(
-        state_features=state,
-        environment_state_features=environment_state or [],
+        state_features=args.state_features or list(trained.get("state_features") or PAPER_STATE),
+        environment_state_features=list(trained.get("environment_state_features") or []),
         episode_length=args.episode_length,
         **options.task_settings(args),
-        image_height=height,
-        image_width=width,
+        image_height=height if args.image_height is None else args.image_height,
+        image_width=width if args.image_width is None else args.image_width,
         metrics_path=None if metrics_path is None else str(metrics_path),
     )
+
+
+def _read_json(path: Path) -> Any:
+    """The JSON in ``path``; a `ValueError` naming the file if it holds none."""
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON ({e})") from e
 
 
 def _checkpoint_env(policy_path: Path) -> dict[str, Any]:
     """The settings of the env the checkpoint was trained with (empty if it names none)."""
     train = policy_path / "train_config.json"
-    return json.loads(train.read_text()).get("env") or {} if train.is_file() else {}
+    config = _read_json(train) if train.is_file() else {}
+    env = config.get("env") if isinstance(config, dict) else None
+    return env if isinstance(env, dict) else {}
 
 
 def _checkpoint_image_size(policy_path: Path) -> tuple[int, int]:
     """The checkpoint's camera size: that of its visual inputs, else its training env's (a policy
     without images still gets a rendering env)."""
-    config = json.loads((policy_path / "config.json").read_text())
-    shapes = [f["shape"] for f in config["input_features"].values() if f["type"] == "VISUAL"]
+    path = policy_path / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no LeRobot checkpoint at {policy_path} (config.json missing)")
+    config = _read_json(path)
+    inputs = config.get("input_features") if isinstance(config, dict) else None
+    if not isinstance(inputs, dict) or not inputs:
+        raise ValueError(f"{path} names no input_features: it is not a trained LeRobot policy's config")
+    try:
+        shapes = [f["shape"] for f in inputs.values() if f["type"] == "VISUAL"]
+    except (TypeError, KeyError) as e:
+        raise ValueError(f"{path}: input_features must map names to {{type, shape}}, got {inputs}") from e
     if shapes:
         return int(shapes[0][1]), int(shapes[0][2])
     env = _checkpoint_env(policy_path)
@@ -125,21 +144,7 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
     """Run ``lerobot-eval`` on the checkpoint and return its episodes' metrics."""
     from lerobot_rowturn.evaluation.metrics import read_jsonl
 
-    if not (args.policy_path / "config.json").is_file():
-        raise FileNotFoundError(f"no LeRobot checkpoint at {args.policy_path} (config.json missing)")
-    from lerobot_rowturn.sim.env import PAPER_STATE
-
-    height, width = _checkpoint_image_size(args.policy_path)
-    trained = _checkpoint_env(args.policy_path)
-    state = args.state_features or list(trained.get("state_features") or PAPER_STATE)
-    cfg = _env_config(
-        args,
-        args.image_height or height,
-        args.image_width or width,
-        out / EPISODES_FILE,
-        state,
-        list(trained.get("environment_state_features") or []),
-    )
+    cfg = _env_config(args, out / EPISODES_FILE)
     env_flags = {
         "episode_length": cfg.episode_length,
         "preset": cfg.preset,
@@ -182,13 +187,9 @@ def run_expert(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
 
     from lerobot_rowturn.data.recording import run_episode
     from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
-    from lerobot_rowturn.sim.env import PAPER_STATE
 
     expert, expert_options = EXPERTS[args.expert], ExpertOptions()
-    state = args.state_features or list(PAPER_STATE)
-    cfg = _env_config(
-        args, args.image_height or IMAGE_SIZE[0], args.image_width or IMAGE_SIZE[1], None, state
-    )
+    cfg = _env_config(args, None)
     kwargs = {**cfg.gym_kwargs, "render_mode": None}
     env = gym.make(cfg.gym_id, disable_env_checker=True, **kwargs)
     env = EpisodeMetricsLogger(env, out / EPISODES_FILE, run_id=uuid.uuid4().hex[:12])
@@ -250,6 +251,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise ValueError("--policy.n_action_steps must be >= 1 and needs --policy.path")
     if args.batch_size < 1:
         raise ValueError("--batch-size must be >= 1")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    _env_config(args, None)  # checks the checkpoint and the env settings before anything is written
     out: Path = args.out
     episodes = run_blocks(args, out) if args.ray else _evaluate(args, out)
     if len(episodes) != args.episodes:

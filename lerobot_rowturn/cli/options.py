@@ -19,6 +19,20 @@ def int_choices(text: str) -> tuple[int, ...]:
         ) from e
 
 
+def repo_id(text: str) -> str:
+    """A Hub repository id, ``ORG/NAME`` (the Hub's rules for each part), for ``--repo-id``."""
+    from huggingface_hub.errors import HFValidationError
+    from huggingface_hub.utils import validate_repo_id
+
+    try:
+        validate_repo_id(text)
+    except HFValidationError as e:
+        raise argparse.ArgumentTypeError(f"must be ORG/NAME, got {text!r}: {e}") from None
+    if text.count("/") != 1:
+        raise argparse.ArgumentTypeError(f"must be ORG/NAME, got {text!r}")
+    return text
+
+
 def names(text: str) -> tuple[str, ...]:
     """``"velocity,goal"`` -> ``("velocity", "goal")``."""
     return tuple(v.strip() for v in text.split(",") if v.strip())

@@ -9,10 +9,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lerobot_rowturn.cli.options import repo_id
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--root", type=Path, required=True, help="the converted dataset's folder")
-    parser.add_argument("--repo-id", required=True, help="hub repository, ORG/NAME")
+    parser.add_argument("--repo-id", required=True, type=repo_id, help="hub repository, ORG/NAME")
     parser.add_argument("--private", action="store_true", help="create the repository as private")
     parser.add_argument("--branch", default=None, help="push to this branch instead of main")
     parser.add_argument("--tags", default="", help="extra comma-separated card tags")

@@ -13,12 +13,12 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.cli.options import add_image_arguments, add_task_arguments, names, task_settings
+from lerobot_rowturn.cli.options import add_image_arguments, add_task_arguments, names, repo_id, task_settings
 from lerobot_rowturn.constants import MAX_EPISODE_STEPS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--repo-id", required=True, help="hub model repository, ORG/NAME")
+    parser.add_argument("--repo-id", required=True, type=repo_id, help="hub model repository, ORG/NAME")
     parser.add_argument("--private", action="store_true", help="create the repository as private")
     parser.add_argument("--out", type=Path, help="also keep the entry's files in this (empty) folder")
     parser.add_argument("--no-upload", action="store_true", help="only write the files (needs --out)")

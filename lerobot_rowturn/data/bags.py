@@ -43,6 +43,7 @@ from lerobot_rowturn.constants import (
     CONTROL_HZ,
     DIRECTIONS,
     IMAGE_SIZE,
+    IMAGE_SIZE_RANGE,
     LIDAR_FOV_DEG,
     LIDAR_RANGE,
     LIDAR_SECTORS,
@@ -65,6 +66,47 @@ MESSAGE_TYPES = {
 RAW_ENCODINGS = {"rgb8": (3, None), "bgr8": (3, cv2.COLOR_BGR2RGB), "mono8": (1, cv2.COLOR_GRAY2RGB)}
 """``sensor_msgs/Image`` encodings read: channels and the conversion to RGB."""
 STAMPS = ("header", "receipt")
+
+
+def _integer(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _pair(value: Any, kind: Any) -> bool:
+    return isinstance(value, list) and len(value) == 2 and all(kind(v) for v in value)
+
+
+_LOW, _HIGH = IMAGE_SIZE_RANGE
+KINDS = {
+    "string": (lambda v: isinstance(v, str), "a string"),
+    "integer": (_integer, "an integer"),
+    "number": (_number, "a number"),
+    "strings": (lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of strings"),
+    "ranges": (lambda v: isinstance(v, list) and all(_pair(r, _number) for r in v), "a list of [start, end]"),
+    "size": (
+        lambda v: _pair(v, lambda x: _integer(x) and _LOW <= x <= _HIGH),
+        f"[height, width] within {_LOW}..{_HIGH} pixels",
+    ),
+}
+"""What a mapping key may hold: a check of its TOML value, and its description for the error."""
+MAPPING_SCHEMA = {
+    "task": {"direction": "string", "rows_to_skip": "integer"},
+    "topics": {**dict.fromkeys([*CAMERAS, "command", "odometry", "imu", "lidar"], "string")},
+    "episodes": {"marker": "string", "ranges": "ranges"},
+    "resample": {
+        "fps": "integer",
+        "max_gap_s": "number",
+        "stamps": "string",
+        "image_size": "size",
+        "camera_hfov_deg": "number",
+    },
+    "state": {"features": "strings"},
+}
+"""A mapping file's tables, their keys and the `KINDS` of their values (`BagMapping` says what each means)."""
 NEEDS = {"heading": "imu", "lidar": "lidar"}
 """State features that need an optional topic."""
 
@@ -148,13 +190,29 @@ class BagMapping:
             raise ValueError(f"mapping {path}: not valid TOML ({e})") from e
         return cls.from_dict(doc, str(path))
 
+    @staticmethod
+    def check(doc: dict[str, Any], source_file: str = "") -> None:
+        """Raise `ValueError` naming the table and key of the first entry of ``doc`` (a parsed mapping file)
+        that `MAPPING_SCHEMA` does not have, or whose value is not of its kind."""
+        if unknown := set(doc) - set(MAPPING_SCHEMA):
+            tables = sorted(MAPPING_SCHEMA)
+            raise ValueError(f"mapping {source_file}: unknown tables {sorted(unknown)}; tables are {tables}")
+        for table, keys in MAPPING_SCHEMA.items():
+            entries = doc.get(table, {})
+            if not isinstance(entries, dict):
+                raise ValueError(f"mapping {source_file}: [{table}] must be a table, got {entries!r}")
+            for key, value in entries.items():
+                if key not in keys:
+                    raise ValueError(
+                        f"mapping {source_file}: unknown key [{table}] {key}; [{table}] keys are {list(keys)}"
+                    )
+                valid, what = KINDS[keys[key]]
+                if not valid(value):
+                    raise ValueError(f"mapping {source_file}: [{table}] {key} must be {what}, got {value!r}")
+
     @classmethod
     def from_dict(cls, doc: dict[str, Any], source_file: str = "") -> BagMapping:
-        tables = {"task", "topics", "episodes", "resample", "state"}
-        if unknown := set(doc) - tables:
-            raise ValueError(
-                f"mapping {source_file}: unknown tables {sorted(unknown)}; tables are {sorted(tables)}"
-            )
+        cls.check(doc, source_file)
         topics = dict(doc.get("topics", {}))
         try:
             cameras = {cam: topics.pop(cam) for cam in CAMERAS}
@@ -162,8 +220,6 @@ class BagMapping:
         except KeyError as e:
             raise ValueError(f"mapping {source_file}: [topics] has no {e.args[0]!r}") from None
         imu, lidar = topics.pop("imu", None), topics.pop("lidar", None)
-        if topics:
-            raise ValueError(f"mapping {source_file}: unknown [topics] keys {sorted(topics)}")
         episodes, resample = doc.get("episodes", {}), doc.get("resample", {})
         return cls(
             cameras=cameras,

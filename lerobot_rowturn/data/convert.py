@@ -554,10 +554,13 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
     mine = features_for(video.get("shape", (0, 0, 3)), state, apart, cameras, extras)
     if "observation.state" not in features or theirs != _spec(mine):
         raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
-    encoder = RGBEncoderConfig.from_video_info(video.get("info"))
-    for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
-        if asked is not None and asked != have:
-            raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
+    if not cameras:  # no video, so no video settings to keep
+        encoder = encoder_config(vcodec or "h264", crf)
+    else:
+        encoder = RGBEncoderConfig.from_video_info(video["info"])
+        for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
+            if asked is not None and asked != have:
+                raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
     sidecar = root / SIDECAR
     rows = [json.loads(line) for line in sidecar.read_text().splitlines()]
     if len(rows) != info["total_episodes"]:
@@ -673,8 +676,8 @@ def convert(
         "mode": "append" if append else mode,
         "workers": workers,
         "ray": ray,
-        "vcodec": target.encoder.vcodec,
-        "crf": target.encoder.crf,
+        "vcodec": target.encoder.vcodec if target.cameras else None,  # a state-only dataset has no video
+        "crf": target.encoder.crf if target.cameras else None,
     }
     if push:
         from lerobot_rowturn.data.hub import push_dataset

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import uuid
 import zipfile
@@ -231,6 +232,8 @@ def read_episode(path: Path) -> Episode:
         raise EpisodeError(path, "meta.json", "is missing") from e
     except json.JSONDecodeError as e:
         raise EpisodeError(path, "meta.json", f"is not valid JSON ({e})") from e
+    if not isinstance(meta, dict):
+        raise EpisodeError(path, "meta.json", f"is not a JSON object (got {type(meta).__name__})")
     for key in ("version", "source", "num_frames", "fps", "image_shape", "task", "outcome"):
         if key not in meta:
             raise EpisodeError(path, "meta.json", f"has no {key!r}")
@@ -270,8 +273,9 @@ def state_names(meta: dict[str, Any]) -> list[str]:
 def remove_stale_temporaries(root: Path) -> int:
     """Delete the temporary folders of writers whose process is gone (a killed run); returns how many."""
     removed = 0
+    ours = re.compile(rf"{re.escape(TMP_PREFIX)}.+-(\d+)-[0-9a-f]{{8}}")  # `EpisodeWriter`'s, not a user's
     for tmp in Path(root).glob(f"{TMP_PREFIX}*"):
-        if not _alive(int(tmp.name.rsplit("-", 2)[-2])):
+        if (match := ours.fullmatch(tmp.name)) and not _alive(int(match[1])):
             shutil.rmtree(tmp, ignore_errors=True)
             removed += 1
     return removed

@@ -23,7 +23,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot_rowturn import ENV_ID
 from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
 from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
-from lerobot_rowturn.sim.env import PAPER_STATE, state_names
+from lerobot_rowturn.sim.env import PAPER_STATE, CornRowTurnEnv, state_names
 
 POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "cpu-vision", "paper")
 
@@ -120,6 +120,10 @@ class CornRowTurnEnvConfig(EnvConfig):
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
+        # The env checks the rest of its settings when built, which is cheap: nothing is built before reset.
+        CornRowTurnEnv(**{k: v for k, v in self.gym_kwargs.items() if k != "max_episode_steps"}).close()
         apart = self.environment_state_features
         kept = [f for f in self.state_features if f not in apart]
         if not kept or any(f not in self.state_features for f in apart):

@@ -16,6 +16,7 @@ from lerobot_rowturn.constants import (
     CONTROL_HZ,
     DIRECTIONS,
     IMAGE_SIZE,
+    IMAGE_SIZE_RANGE,
     INITIAL_CONDITIONS,
     STATE_FEATURES,
     VIEW_ORDER,
@@ -165,12 +166,15 @@ class CornRowTurnEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not 1 <= control_hz <= 50:
             raise ValueError(f"control_hz must be in 1..50, got {control_hz}")
-        if not (16 <= image_height <= 1024 and 16 <= image_width <= 1024):
-            raise ValueError(f"image size must be within 16..1024 pixels, got {image_height}x{image_width}")
+        low, high = IMAGE_SIZE_RANGE
+        if not (low <= image_height <= high and low <= image_width <= high):
+            raise ValueError(
+                f"image size must be within {low}..{high} pixels, got {image_height}x{image_width}"
+            )
         if not 20.0 <= camera_hfov_deg <= 150.0:
             raise ValueError(f"camera_hfov_deg must be in [20, 150], got {camera_hfov_deg}")
-        if init_noise_scale < 0:
-            raise ValueError(f"init_noise_scale must be >= 0, got {init_noise_scale}")
+        if not 0 <= init_noise_scale < np.inf:  # NaN fails both
+            raise ValueError(f"init_noise_scale must be a finite number >= 0, got {init_noise_scale}")
         self.render_mode = render_mode
         self.init_noise_scale = float(init_noise_scale)
         self.control_dt = 1.0 / control_hz
