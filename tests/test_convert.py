@@ -385,6 +385,18 @@ def test_overwrite_refuses_a_file_the_converter_did_not_write_anywhere(
         path.unlink()
 
 
+def test_a_dataset_of_another_lerobot_version_is_refused(raw: dict[str, Path], tmp_path: Path) -> None:
+    ds = tmp_path / "ds"
+    convert([raw["teleop"]], "local/x", ds, progress=False)
+    info = ds / "meta" / "info.json"
+    info.write_text(info.read_text().replace('"codebase_version": "v3.0"', '"codebase_version": "v2.1"'))
+    before = _tree(ds)
+    for mode, verb in (("overwrite", "overwrite"), ("append", "append to")):
+        with pytest.raises(ValueError, match=f"refusing to {verb} {ds}: it is a LeRobotDataset v2.1, not v3"):
+            convert([raw["mpc"]], "local/x", ds, mode=mode, progress=False)
+        assert _tree(ds) == before
+
+
 def test_a_symlinked_root_is_resolved(raw: dict[str, Path], tmp_path: Path) -> None:
     """The dataset is replaced where the link points; the link stays a link, and later runs work."""
     target, link = tmp_path / "store" / "ds", tmp_path / "ds"

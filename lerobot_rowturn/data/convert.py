@@ -404,8 +404,10 @@ def _foreign_files(root: Path, info: dict[str, Any]) -> list[str]:
 
 def _check_replaceable(root: Path, raw_dirs: Sequence[Path | str], action: str) -> None:
     """Refuse to ``action`` (overwrite, append to) ``root`` unless replacing it loses nothing: it must be
-    a LeRobotDataset this converter wrote (`SIDECAR`), hold none of ``raw_dirs`` and no file the converter
-    does not write (`_foreign_files`)."""
+    a LeRobotDataset v3.0 this converter wrote (`SIDECAR`), hold none of ``raw_dirs`` and no file the
+    converter does not write (`_foreign_files`)."""
+    from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION
+
     for raw_dir in raw_dirs:
         if Path(raw_dir).resolve().is_relative_to(root.resolve()):
             raise ValueError(f"refusing to {action} {root}: it holds the raw episodes in {raw_dir}")
@@ -417,9 +419,15 @@ def _check_replaceable(root: Path, raw_dirs: Sequence[Path | str], action: str) 
         )
     try:
         info = json.loads(info_file.read_text())
+        version = info.get("codebase_version")
         foreign = _foreign_files(root, info)
     except (json.JSONDecodeError, TypeError, KeyError, AttributeError) as e:
         raise ValueError(f"refusing to {action} {root}: {info_file} is not a LeRobot dataset's info") from e
+    if version != CODEBASE_VERSION:
+        raise ValueError(
+            f"refusing to {action} {root}: it is a LeRobotDataset {version}, not {CODEBASE_VERSION} as this"
+            " converter writes (LeRobot's lerobot.scripts.convert_dataset_v21_to_v30 converts a v2.1 one)"
+        )
     if foreign:
         raise ValueError(
             f"refusing to {action} {root}: it holds {foreign}, which rowturn convert did not write;"
