@@ -287,3 +287,53 @@ def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
         "temporary folders left"
     )
     assert len(list_episodes(out)) == 4
+
+
+def _descendants(pid: int) -> set[int]:
+    """The processes below ``pid`` now."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+@pytest.mark.slow
+def test_workers_exit_when_the_collector_is_killed_and_a_resume_succeeds_at_once(tmp_path):
+    """SIGKILL of the parent alone: its forkserver, resource tracker and workers follow it within 10 s."""
+    from lerobot_rowturn.data.processes import alive
+
+    out = tmp_path / "raw"
+    argv = ["collect", "--out", str(out), "--seed", "80", "--episodes", "6", "--workers", "2"]
+    argv += ["--max-steps", "40", *OPTIONS]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lerobot_rowturn.cli", *argv],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.time() + 240
+        # At work: an episode written, and the forkserver and both workers up.
+        while not (list(out.glob("mpc-*")) and len(helpers := _descendants(proc.pid)) >= 3):
+            assert proc.poll() is None and time.time() < deadline
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.time() + 10
+    while (left := [p for p in helpers if alive(p)]) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not left, f"still running 10 s after the collector was killed: {left}"
+    summary = collect.run(
+        _args(out, "--seed", "80", "--episodes", "6", "--workers", "2", "--max-steps", "40")
+    )
+    assert summary["episodes"] == 6 and len(list_episodes(out)) == 6
+    assert sorted(p.name for p in out.iterdir()) == [p.name for p in list_episodes(out)]

@@ -24,7 +24,8 @@ from lerobot_rowturn.cli import convert as convert_stage
 from lerobot_rowturn.constants import CAMERAS
 from lerobot_rowturn.data import convert as converter
 from lerobot_rowturn.data.convert import convert
-from lerobot_rowturn.data.episodes import EpisodeError, _alive, list_episodes, read_episode
+from lerobot_rowturn.data.episodes import EpisodeError, list_episodes, read_episode
+from lerobot_rowturn.data.processes import alive
 from lerobot_rowturn.data.schema import EXTRAS, SIDECAR
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -560,7 +561,7 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     deadline = time.monotonic() + 30  # generous: on a loaded 2-core machine an exit waits its turn
-    while (alive := [p for p in helpers if _alive(p)]) and time.monotonic() < deadline:
+    while (alive := [p for p in helpers if alive(p)]) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not alive, f"still running after the converter was killed: {_cmdlines(alive)}"
     assert not root.exists() and list(tmp_path.glob(".ds.tmp-*"))

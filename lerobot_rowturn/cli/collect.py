@@ -13,12 +13,11 @@ experts are those of `lerobot_rowturn.experts.registry`.
 from __future__ import annotations
 
 import argparse
-import multiprocessing as mp
 import sys
 import time
 from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,7 @@ import numpy as np
 from lerobot_rowturn.cli import options
 from lerobot_rowturn.constants import CAMERAS
 from lerobot_rowturn.data.episodes import EpisodeError, crash_stats, read_episode, remove_stale_temporaries
+from lerobot_rowturn.data.processes import worker_pool
 from lerobot_rowturn.data.ray_tasks import add_ray_argument, run_ray_tasks
 from lerobot_rowturn.data.recording import episode_id
 from lerobot_rowturn.experts.registry import EXPERTS
@@ -97,9 +97,8 @@ def _ray_episode(args: argparse.Namespace, seed: int) -> dict[str, Any]:
 
 
 def _run_pool(args: argparse.Namespace, seeds: list[int], done: Callable[[dict[str, Any]], None]) -> None:
-    context = mp.get_context("forkserver")
-    workers = min(args.workers, len(seeds))
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(args,)) as pool:
+    """The episodes of ``seeds`` in worker processes, which exit with this one (SIGKILLed too)."""
+    with worker_pool(min(args.workers, len(seeds)), _init_worker, (args,)) as pool:
         for future in as_completed([pool.submit(_collect_one, s) for s in seeds]):
             done(future.result())
 

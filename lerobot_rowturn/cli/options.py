@@ -6,7 +6,6 @@ import argparse
 from typing import Any
 
 from lerobot_rowturn.constants import DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, RANDOM, STATE_FEATURES
-from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
 
 def int_choices(text: str) -> tuple[int, ...]:
@@ -103,6 +102,8 @@ def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
 
 def add_expert_arguments(parser: argparse.ArgumentParser) -> None:
     """``--expert`` and the experts' settings (`registry.ExpertOptions`, whose defaults they take)."""
+    from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions  # here: convert loads no simulator
+
     defaults = ExpertOptions()
     parser.add_argument("--expert", choices=sorted(EXPERTS), default="mpc", help="demonstration source")
     parser.add_argument(

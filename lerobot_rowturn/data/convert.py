@@ -21,15 +21,11 @@ import glob
 import json
 import os
 import re
-import select
 import shutil
-import threading
 import time
 import uuid
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Literal
 
@@ -41,11 +37,11 @@ from lerobot_rowturn.data.episodes import (
     SOURCES,
     Episode,
     EpisodeError,
-    _alive,
     list_episodes,
     read_episode,
     state_names,
 )
+from lerobot_rowturn.data.processes import alive, worker_pool
 from lerobot_rowturn.data.schema import CARD, EXTRAS, ROBOT_TYPE, SIDECAR, dataset_cameras, features_for
 
 VCODECS = ("h264", "libsvtav1")
@@ -243,27 +239,6 @@ def _numbered_shard(index: int, *args: Any) -> tuple[int, _Written]:
     return index, _shard(*args)
 
 
-def _init_worker(parent: int) -> None:
-    """Worker initializer: exit as soon as the converting process ``parent`` is gone, SIGKILLed too.
-
-    Nothing else would end a worker: it holds the write end of its own call queue, and its parent is the
-    forkserver (which, like the resource tracker, exits once the workers have), so PR_SET_PDEATHSIG
-    would not fire."""
-    threading.Thread(target=_exit_with, args=(parent,), name="exit-with-parent", daemon=True).start()
-
-
-def _exit_with(pid: int) -> None:
-    """Wait for process ``pid`` to exit, then end this process at once."""
-    try:
-        fd = os.pidfd_open(pid)  # readable once the process has exited (Linux >= 5.3)
-    except (AttributeError, OSError):  # no pidfd here, or the process is gone already: poll
-        while _alive(pid):
-            time.sleep(0.5)
-    else:
-        select.select([fd], [], [])
-    os._exit(1)
-
-
 def _split(items: list[_Item], n: int) -> list[list[_Item]]:
     """Contiguous shards of about equal frame counts (order is kept)."""
     sizes = np.cumsum([sum(b - a for a, b in it.runs) for it in items])
@@ -312,12 +287,8 @@ def _convert_parallel(
             offset,
         )
     results = []
-    # forkserver: workers fork from one clean process that imported LeRobot once (spawn imports it per worker)
-    ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(["lerobot.datasets.lerobot_dataset", "lerobot_rowturn.data.convert"])
-    with ProcessPoolExecutor(
-        len(shards), mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
-    ) as pool:
+    preload = ["lerobot.datasets.lerobot_dataset", "lerobot_rowturn.data.convert"]
+    with worker_pool(len(shards), preload=preload) as pool:
         futures = [
             pool.submit(_shard, r, repo_id, fps, features, encoder, s, skip_bad, command)
             for r, s in zip(roots, shards, strict=True)
@@ -364,7 +335,7 @@ def _remove_stale(root: Path) -> None:
     (``.old-``) too unless it was moved aside and never replaced (``root`` is missing): restore that one."""
     pattern = re.compile(rf"\.{re.escape(root.name)}\.(tmp|old)-(\d+)-[0-9a-f]{{8}}")
     for path in sorted(root.parent.glob(f".{glob.escape(root.name)}.*")):
-        if not (match := pattern.fullmatch(path.name)) or _alive(int(match[2])):
+        if not (match := pattern.fullmatch(path.name)) or alive(int(match[2])):
             continue
         if match[1] == "old" and not root.exists():
             os.replace(path, root)

@@ -31,6 +31,7 @@ import av
 import numpy as np
 
 from lerobot_rowturn.constants import CAMERAS, SEGMENTS
+from lerobot_rowturn.data.processes import alive
 
 FORMAT_VERSION = 1
 PAPER_STATE_NAMES = ("v", "omega")
@@ -275,24 +276,10 @@ def remove_stale_temporaries(root: Path) -> int:
     removed = 0
     ours = re.compile(rf"{re.escape(TMP_PREFIX)}.+-(\d+)-[0-9a-f]{{8}}")  # `EpisodeWriter`'s, not a user's
     for tmp in Path(root).glob(f"{TMP_PREFIX}*"):
-        if (match := ours.fullmatch(tmp.name)) and not _alive(int(match[1])):
+        if (match := ours.fullmatch(tmp.name)) and not alive(int(match[1])):
             shutil.rmtree(tmp, ignore_errors=True)
             removed += 1
     return removed
-
-
-def _alive(pid: int) -> bool:
-    """Whether process ``pid`` runs (a killed, not yet reaped zombie does not)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-    except OSError:  # no /proc: ask the kernel
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        return True
 
 
 def list_episodes(root: Path) -> list[Path]:
