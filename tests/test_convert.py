@@ -662,6 +662,26 @@ def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path
     _no_leftovers(lean)
 
 
+def test_card_says_plainly_the_data_is_synthetic(mixed: tuple[Path, dict], tmp_path: Path) -> None:
+    """First thing under the title: simulated, or which episodes are real where bag imports are mixed in."""
+    from lerobot_rowturn.data.cards import render_card
+
+    def lead(card: str) -> str:
+        return card.split("\n# ", 1)[1].split("\n\n")[1]
+
+    card = (mixed[0] / "README.md").read_text()
+    assert lead(card).startswith("**Synthetic data.**") and "simulated" in lead(card)
+    assert "- synthetic" in card.split("---")[1]  # a Hub tag too
+    root = tmp_path / "ds"
+    shutil.copytree(mixed[0], root)
+    rows = _sidecar(root)
+    resampling = {"images": "nearest", "max_gap_s": 0.15, "command": "held", "stamps": "header"}
+    rows[-1].update(source="teleop_real", bag="run1.mcap", unknown=["pose"], resampling=resampling)
+    (root / SIDECAR).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    text = lead(render_card(root, "local/x"))
+    assert text.startswith("**Mostly synthetic data.**") and "1 of the 5 raw episodes" in text, text
+
+
 def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: Path) -> None:
     import inspect
 

@@ -27,7 +27,16 @@ from lerobot_rowturn.datasets_cards import CARDS_DIR
 from lerobot_rowturn.envs import ROBOT_XML
 
 TEMPLATE = CARDS_DIR / "cornrowturn.md"
-TAGS = ["LeRobot", "rowturn", "agriculture", "under-canopy", "row-turning", "mujoco", "simulation"]
+TAGS = [
+    "LeRobot",
+    "rowturn",
+    "agriculture",
+    "under-canopy",
+    "row-turning",
+    "mujoco",
+    "simulation",
+    "synthetic",
+]
 _DOCS = {name: doc for name, _, _, _, doc in EXTRAS.values()}
 
 
