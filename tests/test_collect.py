@@ -145,6 +145,55 @@ def test_damaged_episodes_on_disk_are_moved_aside_and_collected_again(collected,
         assert np.array_equal(episode.steps["action"], original[name].steps["action"])
 
 
+def test_a_full_disk_stops_with_a_clear_error_and_leaves_nothing(full_disk, capsys):
+    out = full_disk / "raw"
+    argv = ["collect", "--out", str(out), "--episodes", "2", "--workers", "1", "--max-steps", "60", *OPTIONS]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "rowturn collect: error: " in err and "No space left on device" in err and "Traceback" not in err
+    assert list(out.iterdir()) == []
+
+
+def _truncate(path: Path) -> None:
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+DAMAGE = {
+    "truncated_video": (lambda ep: _truncate(ep / "front.mp4"), "front: camera stream front.mp4 is corrupt"),
+    "null_meta": (lambda ep: (ep / "meta.json").write_text("null"), "meta.json: is not a JSON object"),
+    "no_seed": (
+        lambda ep: (ep / "meta.json").write_text(
+            json.dumps({k: v for k, v in json.loads((ep / "meta.json").read_text()).items() if k != "seed"})
+        ),
+        "meta.json: has seed None, expected 40",
+    ),
+}
+
+
+@pytest.mark.parametrize("damage", list(DAMAGE))
+def test_an_episode_that_does_not_read_back_whole_is_not_counted(collected, tmp_path, capsys, damage):
+    out, _ = collected
+    episode = tmp_path / "mpc-0000040"
+    shutil.copytree(out / episode.name, episode)
+    spoil, message = DAMAGE[damage]
+    spoil(episode)
+    assert collect._stored_outcome(episode, 40) is None
+    assert message in capsys.readouterr().err
+    assert not episode.exists() and (tmp_path / ".damaged-mpc-0000040").is_dir()
+
+
+def test_only_our_temporary_folders_are_removed(tmp_path):
+    from lerobot_rowturn.data.episodes import remove_stale_temporaries
+
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    ours, notes = tmp_path / f".tmp-mpc-0000001-{dead.pid}-0123abcd", tmp_path / ".tmp-notes"
+    ours.mkdir()
+    notes.mkdir()
+    assert remove_stale_temporaries(tmp_path) == 1
+    assert not ours.exists() and notes.is_dir()
+
+
 FFMPEG_LOG = ("[libx264 @", "Auto-inserting", "moov atom")
 
 
@@ -238,3 +287,53 @@ def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
         "temporary folders left"
     )
     assert len(list_episodes(out)) == 4
+
+
+def _descendants(pid: int) -> set[int]:
+    """The processes below ``pid`` now."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
+
+
+@pytest.mark.slow
+def test_workers_exit_when_the_collector_is_killed_and_a_resume_succeeds_at_once(tmp_path):
+    """SIGKILL of the parent alone: its forkserver, resource tracker and workers follow it within 10 s."""
+    from lerobot_rowturn.data.processes import alive
+
+    out = tmp_path / "raw"
+    argv = ["collect", "--out", str(out), "--seed", "80", "--episodes", "6", "--workers", "2"]
+    argv += ["--max-steps", "40", *OPTIONS]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lerobot_rowturn.cli", *argv],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.time() + 240
+        # At work: an episode written, and the forkserver and both workers up.
+        while not (list(out.glob("mpc-*")) and len(helpers := _descendants(proc.pid)) >= 3):
+            assert proc.poll() is None and time.time() < deadline
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.time() + 10
+    while (left := [p for p in helpers if alive(p)]) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not left, f"still running 10 s after the collector was killed: {left}"
+    summary = collect.run(
+        _args(out, "--seed", "80", "--episodes", "6", "--workers", "2", "--max-steps", "40")
+    )
+    assert summary["episodes"] == 6 and len(list_episodes(out)) == 6
+    assert sorted(p.name for p in out.iterdir()) == [p.name for p in list_episodes(out)]

@@ -24,7 +24,8 @@ from lerobot_rowturn.cli import convert as convert_stage
 from lerobot_rowturn.constants import CAMERAS
 from lerobot_rowturn.data import convert as converter
 from lerobot_rowturn.data.convert import convert
-from lerobot_rowturn.data.episodes import EpisodeError, _alive, list_episodes, read_episode
+from lerobot_rowturn.data.episodes import EpisodeError, list_episodes, read_episode
+from lerobot_rowturn.data.processes import alive
 from lerobot_rowturn.data.schema import EXTRAS, SIDECAR
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -343,7 +344,7 @@ def test_overwrite_and_append_only_touch_a_converted_dataset(raw: dict[str, Path
         (notes, raws / "teleop", "it is not a dataset made by rowturn convert"),
         (raws / "teleop", raws / "teleop", "it holds the raw episodes in"),
         (raws, Path(os.path.relpath(raws / "teleop")), "it holds the raw episodes in"),
-        (ds, raws / "teleop", r"it holds \['notes.txt'\], which are not part of a dataset"),
+        (ds, raws / "teleop", r"it holds \['notes.txt'\], which rowturn convert did not write"),
     ]
     for root, source, problem in cases:
         before = _tree(root)
@@ -352,6 +353,62 @@ def test_overwrite_and_append_only_touch_a_converted_dataset(raw: dict[str, Path
                 convert([source], "local/x", root, mode=mode, progress=False)
             assert _tree(root) == before
             _no_leftovers(root)
+
+
+FOREIGN = [
+    "meta/my_notes.txt",
+    "videos/extra_cam_by_user/clip.txt",
+    "data/chunk-000/file-000.parquet.bak",
+    "videos/observation.images.front/chunk-000/notes.txt",
+    "videos/observation.images.top/chunk-000/file-000.mp4",  # a camera the dataset does not have
+    "images/front/frame.png",
+]
+
+
+def test_overwrite_refuses_a_file_the_converter_did_not_write_anywhere(
+    raw: dict[str, Path], tmp_path: Path
+) -> None:
+    ds = tmp_path / "ds"
+    convert([raw["teleop"]], "local/x", ds, progress=False)
+    for name in [*FOREIGN, "meta/link"]:
+        path = ds / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if name == "meta/link":
+            path.symlink_to(tmp_path)
+        else:
+            path.write_text("keep me")
+        before = _tree(ds)
+        for mode, verb in (("overwrite", "overwrite"), ("append", "append to")):
+            with pytest.raises(ValueError, match=rf"refusing to {verb} {ds}: it holds \['{name}'\], which"):
+                convert([raw["mpc"]], "local/x", ds, mode=mode, progress=False)
+            assert _tree(ds) == before and path.is_symlink() == (name == "meta/link")
+            _no_leftovers(ds)
+        path.unlink()
+
+
+def test_a_dataset_of_another_lerobot_version_is_refused(raw: dict[str, Path], tmp_path: Path) -> None:
+    ds = tmp_path / "ds"
+    convert([raw["teleop"]], "local/x", ds, progress=False)
+    info = ds / "meta" / "info.json"
+    info.write_text(info.read_text().replace('"codebase_version": "v3.0"', '"codebase_version": "v2.1"'))
+    before = _tree(ds)
+    for mode, verb in (("overwrite", "overwrite"), ("append", "append to")):
+        with pytest.raises(ValueError, match=f"refusing to {verb} {ds}: it is a LeRobotDataset v2.1, not v3"):
+            convert([raw["mpc"]], "local/x", ds, mode=mode, progress=False)
+        assert _tree(ds) == before
+
+
+def test_a_symlinked_root_is_resolved(raw: dict[str, Path], tmp_path: Path) -> None:
+    """The dataset is replaced where the link points; the link stays a link, and later runs work."""
+    target, link = tmp_path / "store" / "ds", tmp_path / "ds"
+    convert([raw["teleop"]], "local/x", target, progress=False)
+    link.symlink_to(target)
+    for mode, source in (("overwrite", raw["mpc"]), ("append", raw["teleop"])):
+        convert([source], "local/x", link, mode=mode, progress=False)
+        assert link.is_symlink() and link.resolve() == target and not target.is_symlink()
+        _no_leftovers(link)
+        _no_leftovers(target)
+    assert _open(link).meta.total_episodes == 5
 
 
 def test_duplicates_are_skipped_and_listed(raw: dict[str, Path], tmp_path: Path) -> None:
@@ -395,6 +452,20 @@ def test_crf_outside_the_codec_range_is_refused(
     )
     assert list(tmp_path.iterdir()) == []
     assert converter.encoder_config(vcodec, allowed).crf == allowed
+
+
+def test_a_full_disk_stops_with_a_clear_error_and_leaves_nothing(
+    raw: dict[str, Path], full_disk: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from lerobot_rowturn.cli import main
+
+    root = full_disk / "ds"
+    # Which writer finds the disk full first (LeRobot's encoder thread, or pyarrow) varies.
+    argv = ["convert", str(raw["mpc"]), "--repo-id=local/x", f"--root={root}", "--no-progress"]
+    assert main(argv) in (1, 2)
+    err = capsys.readouterr().err
+    assert "rowturn convert: " in err and "No space left on device" in err and "Traceback" not in err
+    assert list(full_disk.iterdir()) == []
 
 
 def _dead_pid() -> int:
@@ -490,7 +561,7 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     deadline = time.monotonic() + 30  # generous: on a loaded 2-core machine an exit waits its turn
-    while (alive := [p for p in helpers if _alive(p)]) and time.monotonic() < deadline:
+    while (alive := [p for p in helpers if alive(p)]) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not alive, f"still running after the converter was killed: {_cmdlines(alive)}"
     assert not root.exists() and list(tmp_path.glob(".ds.tmp-*"))
@@ -560,7 +631,8 @@ def test_environment_state_takes_the_named_entries_out_of_the_state(
 def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path: Path) -> None:
     """``cameras=[]``: a state-only dataset (LeRobot then decodes no video), appendable as such."""
     root = tmp_path / "ds"
-    convert([raw["mpc"]], "local/x", root, cameras=[], progress=False)
+    made = convert([raw["mpc"]], "local/x", root, cameras=[], progress=False)
+    assert made["vcodec"] is None and made["crf"] is None  # no video, so no codec
     info = json.loads((root / "meta/info.json").read_text())
     assert not [k for k in info["features"] if k.startswith("observation.images")]
     assert not (root / "videos").exists()
@@ -570,7 +642,8 @@ def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path
     with pytest.raises(ValueError, match="cannot append cameras \\['front', 'left', 'right'\\]"):
         convert([raw["teleop"]], "local/x", root, mode="append", progress=False)
     before = info["total_episodes"]
-    convert([raw["teleop"]], "local/x", root, cameras=[], mode="append", progress=False)
+    added = convert([raw["teleop"]], "local/x", root, cameras=[], mode="append", progress=False)
+    assert added["vcodec"] is None and added["crf"] is None
     assert json.loads((root / "meta/info.json").read_text())["total_episodes"] > before
     with pytest.raises(ValueError, match="unknown camera"):
         convert([raw["mpc"]], "local/x", tmp_path / "rear", cameras=["rear"], progress=False)
@@ -587,6 +660,26 @@ def test_a_dataset_without_cameras_holds_no_video(raw: dict[str, Path], tmp_path
     with pytest.raises(ValueError, match="cannot append with the info.. extras"):
         convert([raw["teleop"]], "local/x", lean, cameras=[], mode="append", progress=False)
     _no_leftovers(lean)
+
+
+def test_card_says_plainly_the_data_is_synthetic(mixed: tuple[Path, dict], tmp_path: Path) -> None:
+    """First thing under the title: simulated, or which episodes are real where bag imports are mixed in."""
+    from lerobot_rowturn.data.cards import render_card
+
+    def lead(card: str) -> str:
+        return card.split("\n# ", 1)[1].split("\n\n")[1]
+
+    card = (mixed[0] / "README.md").read_text()
+    assert lead(card).startswith("**Synthetic data.**") and "simulated" in lead(card)
+    assert "- synthetic" in card.split("---")[1]  # a Hub tag too
+    root = tmp_path / "ds"
+    shutil.copytree(mixed[0], root)
+    rows = _sidecar(root)
+    resampling = {"images": "nearest", "max_gap_s": 0.15, "command": "held", "stamps": "header"}
+    rows[-1].update(source="teleop_real", bag="run1.mcap", unknown=["pose"], resampling=resampling)
+    (root / SIDECAR).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    text = lead(render_card(root, "local/x"))
+    assert text.startswith("**Mostly synthetic data.**") and "1 of the 5 raw episodes" in text, text
 
 
 def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: Path) -> None:

@@ -16,19 +16,16 @@ frames becomes its own dataset episode, so that no episode has a jump in time.
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import json
 import os
 import re
-import select
 import shutil
-import threading
 import time
 import uuid
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Literal
 
@@ -40,12 +37,13 @@ from lerobot_rowturn.data.episodes import (
     SOURCES,
     Episode,
     EpisodeError,
-    _alive,
     list_episodes,
     read_episode,
     state_names,
 )
+from lerobot_rowturn.data.processes import alive, worker_pool
 from lerobot_rowturn.data.schema import (
+    CARD,
     EXTRAS,
     ROBOT_TYPE,
     SIDECAR,
@@ -63,8 +61,6 @@ CRF_RANGE = {"h264": (0, 51), "libsvtav1": (0, 63)}
 REAL_ROBOT_META = ("bag", "bag_window_s", "topics", "resampling", "unknown")
 """What a real robot's episode (`data.bags`) adds to its sidecar row: where it came from, how it was
 resampled, which step fields it does not know."""
-DATASET_ENTRIES = {"data", "meta", "videos", "images", "README.md"}
-"""What a converted dataset's folder holds: anything else there is not ours to delete."""
 
 
 @dataclass
@@ -215,9 +211,16 @@ def create_dataset(root: Path, repo_id: str, fps: int, features: dict, encoder: 
 
 
 def _finish(ds: Any, ok: bool) -> None:
-    if not ok:
-        ds.clear_episode_buffer()
-    ds.finalize()
+    """Close the writers of ``ds``. After a failed write (not ``ok``) the dataset is thrown away: its
+    buffers are dropped and their errors (a full disk again) give way to the first, and no episode
+    metadata is left buffered, which LeRobot would write out on garbage collection, after the clean-up."""
+    if ok:
+        ds.finalize()
+        return
+    ds.clear_episode_buffer()
+    with contextlib.suppress(Exception):
+        ds.finalize()
+    ds.meta._metadata_buffer.clear()
 
 
 def _shard(
@@ -245,27 +248,6 @@ def _shard(
 def _numbered_shard(index: int, *args: Any) -> tuple[int, _Written]:
     """`_shard` as a Ray task: results come back as they finish, so each says which shard it was."""
     return index, _shard(*args)
-
-
-def _init_worker(parent: int) -> None:
-    """Worker initializer: exit as soon as the converting process ``parent`` is gone, SIGKILLed too.
-
-    Nothing else would end a worker: it holds the write end of its own call queue, and its parent is the
-    forkserver (which, like the resource tracker, exits once the workers have), so PR_SET_PDEATHSIG
-    would not fire."""
-    threading.Thread(target=_exit_with, args=(parent,), name="exit-with-parent", daemon=True).start()
-
-
-def _exit_with(pid: int) -> None:
-    """Wait for process ``pid`` to exit, then end this process at once."""
-    try:
-        fd = os.pidfd_open(pid)  # readable once the process has exited (Linux >= 5.3)
-    except (AttributeError, OSError):  # no pidfd here, or the process is gone already: poll
-        while _alive(pid):
-            time.sleep(0.5)
-    else:
-        select.select([fd], [], [])
-    os._exit(1)
 
 
 def _split(items: list[_Item], n: int) -> list[list[_Item]]:
@@ -316,12 +298,8 @@ def _convert_parallel(
             offset,
         )
     results = []
-    # forkserver: workers fork from one clean process that imported LeRobot once (spawn imports it per worker)
-    ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(["lerobot.datasets.lerobot_dataset", "lerobot_rowturn.data.convert"])
-    with ProcessPoolExecutor(
-        len(shards), mp_context=ctx, initializer=_init_worker, initargs=(os.getpid(),)
-    ) as pool:
+    preload = ["lerobot.datasets.lerobot_dataset", "lerobot_rowturn.data.convert"]
+    with worker_pool(len(shards), preload=preload) as pool:
         futures = [
             pool.submit(_shard, r, repo_id, fps, features, encoder, s, skip_bad, command)
             for r, s in zip(roots, shards, strict=True)
@@ -368,7 +346,7 @@ def _remove_stale(root: Path) -> None:
     (``.old-``) too unless it was moved aside and never replaced (``root`` is missing): restore that one."""
     pattern = re.compile(rf"\.{re.escape(root.name)}\.(tmp|old)-(\d+)-[0-9a-f]{{8}}")
     for path in sorted(root.parent.glob(f".{glob.escape(root.name)}.*")):
-        if not (match := pattern.fullmatch(path.name)) or _alive(int(match[2])):
+        if not (match := pattern.fullmatch(path.name)) or alive(int(match[2])):
             continue
         if match[1] == "old" and not root.exists():
             os.replace(path, root)
@@ -376,19 +354,67 @@ def _remove_stale(root: Path) -> None:
             shutil.rmtree(path)
 
 
+def _placeholders(template: str, video_keys: Sequence[str]) -> str:
+    """A LeRobot path ``template`` (``{video_key}``, ``{chunk_index:03d}``...) as a regular expression."""
+    parts = re.split(r"\{(\w+)[^}]*\}", template)
+    for i in range(1, len(parts), 2):
+        parts[i] = f"(?:{'|'.join(map(re.escape, video_keys))})" if parts[i] == "video_key" else r"\d+"
+    parts[::2] = map(re.escape, parts[::2])
+    return "".join(parts)
+
+
+def _foreign_files(root: Path, info: dict[str, Any]) -> list[str]:
+    """The paths inside the dataset ``root`` (whose ``meta/info.json`` is ``info``) of what this converter
+    does not write: anything but LeRobot's metadata, data and video files, the sidecar and the card, such
+    as a user's notes or a link."""
+    from lerobot.datasets.utils import DEFAULT_EPISODES_PATH, DEFAULT_TASKS_PATH, INFO_PATH, STATS_PATH
+
+    videos = [k for k, f in info["features"].items() if f.get("dtype") == "video"]
+    templates = [DEFAULT_EPISODES_PATH, info["data_path"], *([info["video_path"]] if videos else [])]
+    fixed = [INFO_PATH, STATS_PATH, DEFAULT_TASKS_PATH, SIDECAR, CARD]
+    ours = re.compile("|".join([*map(re.escape, fixed), *(_placeholders(t, videos) for t in templates)]))
+    foreign = []
+    for folder, dirs, files in os.walk(root):
+        here = Path(folder)
+        links = [d for d in dirs if (here / d).is_symlink()]  # os.walk lists a link to a folder as a folder
+        for name in [*files, *links]:
+            path = here / name
+            if path.is_symlink() or not ours.fullmatch(path.relative_to(root).as_posix()):
+                foreign.append(path.relative_to(root).as_posix())
+    return sorted(foreign)
+
+
 def _check_replaceable(root: Path, raw_dirs: Sequence[Path | str], action: str) -> None:
     """Refuse to ``action`` (overwrite, append to) ``root`` unless replacing it loses nothing: it must be
-    a dataset this converter wrote (`SIDECAR`), hold only `DATASET_ENTRIES`, and none of ``raw_dirs``."""
+    a LeRobotDataset v3.0 this converter wrote (`SIDECAR`), hold none of ``raw_dirs`` and no file the
+    converter does not write (`_foreign_files`)."""
+    from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION
+
     for raw_dir in raw_dirs:
         if Path(raw_dir).resolve().is_relative_to(root.resolve()):
             raise ValueError(f"refusing to {action} {root}: it holds the raw episodes in {raw_dir}")
-    if not (root / "meta" / "info.json").is_file() or not (root / SIDECAR).is_file():
+    info_file = root / "meta" / "info.json"
+    if not info_file.is_file() or not (root / SIDECAR).is_file():
         raise ValueError(
             f"refusing to {action} {root}: it is not a dataset made by rowturn convert"
             f" (meta/info.json or {SIDECAR} is missing)"
         )
-    if others := sorted(p.name for p in root.iterdir() if p.name not in DATASET_ENTRIES):
-        raise ValueError(f"refusing to {action} {root}: it holds {others}, which are not part of a dataset")
+    try:
+        info = json.loads(info_file.read_text())
+        version = info.get("codebase_version")
+        foreign = _foreign_files(root, info)
+    except (json.JSONDecodeError, TypeError, KeyError, AttributeError) as e:
+        raise ValueError(f"refusing to {action} {root}: {info_file} is not a LeRobot dataset's info") from e
+    if version != CODEBASE_VERSION:
+        raise ValueError(
+            f"refusing to {action} {root}: it is a LeRobotDataset {version}, not {CODEBASE_VERSION} as this"
+            " converter writes (LeRobot's lerobot.scripts.convert_dataset_v21_to_v30 converts a v2.1 one)"
+        )
+    if foreign:
+        raise ValueError(
+            f"refusing to {action} {root}: it holds {foreign}, which rowturn convert did not write;"
+            " move them out of the dataset first"
+        )
 
 
 def _swap(new: Path, root: Path) -> None:
@@ -520,10 +546,13 @@ def _existing(root: Path, vcodec: str | None, crf: int | None) -> tuple[dict, An
     )
     if "observation.state" not in features or theirs != _spec(mine):
         raise ValueError(f"cannot append: the features of {root} are not those this converter writes")
-    encoder = RGBEncoderConfig.from_video_info(video.get("info"))
-    for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
-        if asked is not None and asked != have:
-            raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
+    if not cameras:  # no video, so no video settings to keep
+        encoder = encoder_config(vcodec or "h264", crf)
+    else:
+        encoder = RGBEncoderConfig.from_video_info(video["info"])
+        for name, asked, have in (("vcodec", vcodec, encoder.vcodec), ("crf", crf, encoder.crf)):
+            if asked is not None and asked != have:
+                raise ValueError(f"cannot append with {name} {asked}: the dataset at {root} uses {have}")
     sidecar = root / SIDECAR
     rows = [json.loads(line) for line in sidecar.read_text().splitlines()]
     if len(rows) != info["total_episodes"]:
@@ -591,7 +620,7 @@ def convert(
         raise ValueError(f"unknown camera(s) {unknown}; cameras are {list(CAMERAS)}")
     if storage not in STORAGES:
         raise ValueError(f"unknown image storage {storage!r}; choose one of {list(STORAGES)}")
-    root = Path(root).absolute()
+    root = Path(root).resolve()  # a link to a dataset: replace the dataset, keep the link
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
     )
@@ -645,9 +674,10 @@ def convert(
         "mode": "append" if append else mode,
         "workers": workers,
         "ray": ray,
-        "storage": target.storage,
-        "vcodec": target.encoder.vcodec,
-        "crf": target.encoder.crf,
+        "storage": target.storage if target.cameras else None,
+        # Only a dataset of videos has a video encoder.
+        "vcodec": target.encoder.vcodec if target.cameras and target.storage == "video" else None,
+        "crf": target.encoder.crf if target.cameras and target.storage == "video" else None,
     }
     if push:
         from lerobot_rowturn.data.hub import push_dataset

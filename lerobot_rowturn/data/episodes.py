@@ -16,8 +16,10 @@ folder and renamed into place, so an interrupted run leaves only whole episodes.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import re
 import shutil
 import uuid
 import zipfile
@@ -29,6 +31,7 @@ import av
 import numpy as np
 
 from lerobot_rowturn.constants import CAMERAS, SEGMENTS
+from lerobot_rowturn.data.processes import alive
 
 FORMAT_VERSION = 1
 PAPER_STATE_NAMES = ("v", "omega")
@@ -119,14 +122,19 @@ class EpisodeWriter:
         self._steps: dict[str, list] = {k: [] for k in STEP_FIELDS}
         self._containers, self._streams = {}, {}
         h, w = image_shape
-        for cam in CAMERAS:
-            container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
-            stream = container.add_stream("libx264", rate=fps)
-            stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
-            # x264's macroblock-tree rate control reads memory it never wrote, so its output would depend
-            # on what the process did before (a worker's second episode); without it the bytes are repeatable.
-            stream.options = {"crf": "17", "preset": "veryfast", "g": "30", "x264-params": "mbtree=0"}
-            self._containers[cam], self._streams[cam] = container, stream
+        try:
+            for cam in CAMERAS:
+                container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
+                self._containers[cam] = container
+                stream = container.add_stream("libx264", rate=fps)
+                stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
+                # x264's macroblock-tree rate control reads memory it never wrote, so its output would depend
+                # on what the process did before (a worker's second episode); without it the bytes repeat.
+                stream.options = {"crf": "17", "preset": "veryfast", "g": "30", "x264-params": "mbtree=0"}
+                self._streams[cam] = stream
+        except BaseException:
+            self.discard()
+            raise
 
     def add(self, images: dict[str, np.ndarray], **step: Any) -> None:
         """Append one frame: the three camera images and every field of `STEP_FIELDS`."""
@@ -168,8 +176,12 @@ class EpisodeWriter:
         return self.final
 
     def discard(self) -> None:
-        """Drop the episode; nothing is left on disk."""
-        self._close_videos()
+        """Drop the episode; nothing is left on disk, even where its videos cannot be finished (a full
+        disk)."""
+        for container in self._containers.values():
+            with contextlib.suppress(av.error.FFmpegError, OSError):
+                container.close()
+        self._containers.clear()
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
@@ -221,6 +233,8 @@ def read_episode(path: Path) -> Episode:
         raise EpisodeError(path, "meta.json", "is missing") from e
     except json.JSONDecodeError as e:
         raise EpisodeError(path, "meta.json", f"is not valid JSON ({e})") from e
+    if not isinstance(meta, dict):
+        raise EpisodeError(path, "meta.json", f"is not a JSON object (got {type(meta).__name__})")
     for key in ("version", "source", "num_frames", "fps", "image_shape", "task", "outcome"):
         if key not in meta:
             raise EpisodeError(path, "meta.json", f"has no {key!r}")
@@ -260,25 +274,12 @@ def state_names(meta: dict[str, Any]) -> list[str]:
 def remove_stale_temporaries(root: Path) -> int:
     """Delete the temporary folders of writers whose process is gone (a killed run); returns how many."""
     removed = 0
+    ours = re.compile(rf"{re.escape(TMP_PREFIX)}.+-(\d+)-[0-9a-f]{{8}}")  # `EpisodeWriter`'s, not a user's
     for tmp in Path(root).glob(f"{TMP_PREFIX}*"):
-        if not _alive(int(tmp.name.rsplit("-", 2)[-2])):
+        if (match := ours.fullmatch(tmp.name)) and not alive(int(match[1])):
             shutil.rmtree(tmp, ignore_errors=True)
             removed += 1
     return removed
-
-
-def _alive(pid: int) -> bool:
-    """Whether process ``pid`` runs (a killed, not yet reaped zombie does not)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-    except OSError:  # no /proc: ask the kernel
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return False
-        return True
 
 
 def list_episodes(root: Path) -> list[Path]:
