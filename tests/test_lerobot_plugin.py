@@ -21,7 +21,7 @@ from lerobot.envs.utils import env_to_policy_features, preprocess_observation  #
 from lerobot.scripts.lerobot_eval import rollout  # noqa: E402
 from lerobot.utils.import_utils import register_third_party_plugins  # noqa: E402
 
-from lerobot_rowturn.cli import evaluate  # noqa: E402
+from lerobot_rowturn.cli import evaluate, main  # noqa: E402
 from lerobot_rowturn.constants import LIDAR_SECTORS  # noqa: E402
 from lerobot_rowturn.evaluation.metrics import read_jsonl  # noqa: E402
 from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records  # noqa: E402
@@ -356,3 +356,25 @@ def test_plots_demos_beside_rollouts(tmp_path):
         {"demonstrations": demos, "evaluation": tracks_from_records(records)}, tmp_path / "b.png"
     )
     assert png.stat().st_size > 20_000
+
+
+@pytest.mark.slow
+def test_attention_draws_the_policys_keypoints_and_saliency(checkpoint, tmp_path):
+    from lerobot_rowturn.evaluation.attention import MOMENTS, look
+
+    model, _ = checkpoint
+    looks = look(model, seed=3)
+    assert [view.moment for view in looks] == list(MOMENTS)
+    for view in looks:
+        assert set(view.images) == {k.removeprefix("observation.images.") for k in KEYS if "images" in k}
+        for cam, image in view.images.items():
+            kp = view.keypoints[cam]
+            assert kp.shape[1] == 2 and (kp >= 0).all() and (kp[:, 0] <= W).all() and (kp[:, 1] <= H).all()
+            assert view.saliency[cam].shape == image.shape[:2]
+        assert max(float(s.max()) for s in view.saliency.values()) == pytest.approx(1.0)
+        assert sum(view.saliency_share().values()) == pytest.approx(1.0, abs=0.01)
+        assert np.isfinite(view.omega)
+    out = tmp_path / "attention.png"
+    assert main(["attention", "--policy.path", str(model), "--seed", "3", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    assert main(["attention", "--policy.path", str(model), "--out", str(tmp_path / "a.jpg")]) == 2

@@ -179,9 +179,9 @@ def attention_figure(looks: list[Look], path: Path, title: str = "") -> Path:
         for ax, cam in zip(row, cameras, strict=True):
             image = view.images[cam]
             ax.imshow(image, interpolation="nearest")
-            ax.imshow(
-                view.saliency[cam], cmap="inferno", alpha=0.55, vmin=0, vmax=1, interpolation="bilinear"
-            )
+            heat = plt.get_cmap("inferno")(view.saliency[cam])
+            heat[..., 3] = 0.85 * np.sqrt(view.saliency[cam])  # transparent where the command ignores it
+            ax.imshow(heat, interpolation="bilinear")
             kp = view.keypoints[cam]
             ax.scatter(
                 kp[:, 0] - 0.5, kp[:, 1] - 0.5, s=14, c=np.arange(len(kp)), cmap="tab20", edgecolors="w"
