@@ -1,11 +1,14 @@
 """Layer 0: the facts that several layers share, with no imports, so that every layer may use them."""
 
 CAMERAS = ("front", "left", "right")
-"""The robot's cameras, in the order of the MJCF, the env's ``pixels`` and the raw episodes' videos."""
+"""The paper's (and a real Terrasentia's) cameras: those of the default camera rig (`envs.cameras`), in
+the order of the env's ``pixels`` and the raw episodes' videos."""
 VIEW_ORDER = ("left", "front", "right")
 """The cameras side by side as a person looks through them (`env.render`, the teleop window, docs)."""
 IMAGE_SIZE = (96, 128)
 """Default camera image (height, width) in pixels, in the env, the stages and the LeRobot config."""
+CAMERA_HFOV_DEG = 90.0
+"""Default horizontal field of view (degrees) of a camera (63 in the paper's simulator)."""
 DIRECTIONS = ("left", "right")
 INITIAL_CONDITIONS = ("in_row", "row_end")
 """The paper's two start poses: 3.5-4 m inside the start row, or at its end (`sim.variation`)."""

@@ -5,8 +5,10 @@
   Size 0.52 x 0.33 x 0.33 m, about 15 kg: chassis 11 kg, four 1 kg wheels of radius 0.09 m on a
   0.29 m wheelbase and a 0.27 m track (the MPC's "Lbase"). Each wheel has a velocity actuator limited to
   6 N m (the Gazebo plugin's torque); turning needs the wheels to scrub sideways, so the real yaw rate
-  lags the commanded one. Cameras as on the paper's robot: front at (0.156, 0, 0.283), left and right at
-  (0.156, +-0.11, 0.283) facing +-90 degrees; the env sets their field of view. A 2-D lidar at (0.15, 0, 0.24).
+  lags the commanded one. The camera housings are those of the paper's robot: front at (0.156, 0, 0.283),
+  left and right at (0.156, +-0.11, 0.283) facing +-90 degrees; the cameras themselves come from a camera
+  rig file beside this one (cameras.toml, the default), added to the base body when each field is built
+  (lerobot_rowturn/sim/world.py). A 2-D lidar at (0.15, 0, 0.24).
 
   Collision classes: "wheel" spheres touch the ground (contype 1); "bumper" geoms (chassis and wheel
   discs) touch corn stalks (contype 2). Visual geoms are in group 0 and never collide.
@@ -50,9 +52,6 @@
       <geom name="cam_left_body" type="box" size="0.05 0.015 0.012" pos="0.156 0.085 0.283" mass="0.16" material="ts_dark"/>
       <geom name="cam_right_body" type="box" size="0.05 0.015 0.012" pos="0.156 -0.085 0.283" mass="0.16" material="ts_dark"/>
       <geom name="bumper_chassis" class="bumper" type="box" size="0.26 0.11 0.09" pos="0 0 0.19"/>
-      <camera name="front" pos="0.156 0 0.283" xyaxes="0 -1 0 0 0 1" fovy="49"/>
-      <camera name="left" pos="0.156 0.11 0.283" xyaxes="1 0 0 0 0 1" fovy="49"/>
-      <camera name="right" pos="0.156 -0.11 0.283" xyaxes="-1 0 0 0 0 1" fovy="49"/>
 
       <body name="wheel_fl" pos="0.145 0.135 0.09">
         <joint name="wheel_fl" class="wheel"/>

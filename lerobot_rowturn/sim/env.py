@@ -11,15 +11,8 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from lerobot_rowturn.constants import (
-    CAMERAS,
-    CONTROL_HZ,
-    DIRECTIONS,
-    IMAGE_SIZE,
-    INITIAL_CONDITIONS,
-    STATE_FEATURES,
-    VIEW_ORDER,
-)
+from lerobot_rowturn.constants import CONTROL_HZ, DIRECTIONS, INITIAL_CONDITIONS, STATE_FEATURES, VIEW_ORDER
+from lerobot_rowturn.envs.cameras import CameraSpec, Rig, resolve_rig
 from lerobot_rowturn.sim.field import Field, generate_field, make_field_config
 from lerobot_rowturn.sim.lidar import Lidar
 from lerobot_rowturn.sim.render import CameraRig
@@ -90,7 +83,7 @@ def state_names(features: Sequence[str]) -> list[str]:
 
 
 class CornRowTurnEnv(gym.Env):
-    """Leave a corn row, turn at the headland and enter the target lane, seen through three RGB cameras.
+    """Leave a corn row, turn at the headland and enter the target lane, seen through RGB cameras.
 
     ## Action space
     ``Box([-1, -6], [1, 6], float32)``: commanded body twist ``[v (m/s), omega (rad/s)]``, sent at the control
@@ -100,9 +93,10 @@ class CornRowTurnEnv(gym.Env):
     Wheels slip, so the real yaw rate is a fraction of ``omega`` (see the README).
 
     ## Observation space
-    ``{"pixels": {"front", "left", "right": uint8 (H, W, 3)}, "agent_pos": float32 (n,)}``, where
-    ``agent_pos`` holds the ``state_features`` (`STATE_FEATURES`); the default is the paper's measured
-    ``[v, omega]`` with odometry noise, and ``state_names`` names each entry.
+    ``{"pixels": {camera: uint8 (H, W, 3)}, "agent_pos": float32 (n,)}``: one image per camera of the
+    rig (by default the paper's ``front``, ``left`` and ``right``, `envs.cameras`), and ``agent_pos``
+    holds the ``state_features`` (`STATE_FEATURES`); the default is the paper's measured ``[v, omega]``
+    with odometry noise, and ``state_names`` names each entry.
 
     ## Rewards, success and termination
     Reward is 1 on the step that succeeds, else 0. Success: the robot's centre is 2 m inside the target
@@ -122,8 +116,10 @@ class CornRowTurnEnv(gym.Env):
     ``preset`` (field preset, ``default`` or ``paper``) and any `FieldConfig` parameter as a keyword;
     ``direction``, ``rows_to_skip``, ``start_lane`` (None: any valid lane) and ``initial_condition``
     (``in_row``, ``row_end``), each a value or a list to draw from per reset; ``init_noise_scale``
-    widens the initial lateral and yaw perturbations; ``control_hz``; ``image_height``, ``image_width``,
-    ``camera_hfov_deg``; ``camera_noise``; ``state_features``; ``render_birdseye``; ``corn_lod_distance``
+    widens the initial lateral and yaw perturbations; ``control_hz``; ``cameras``, the camera rig (None:
+    the paper's three; a bundled rig's name, a rig file's path or a sequence of `CameraSpec`);
+    ``image_height``, ``image_width`` and ``camera_hfov_deg``, where given, for every camera of the rig;
+    ``camera_noise``; ``state_features``; ``render_birdseye``; ``corn_lod_distance``
     (m: draw the corn farther than this from the robot with coarser leaves, `world.CornPieces`; None, the
     default: full detail everywhere); ``frustum_culling`` (default True: each camera draws only the corn
     pieces that may be in its view, which changes no pixel and saves rendering time).
@@ -143,9 +139,10 @@ class CornRowTurnEnv(gym.Env):
         initial_condition: str | Sequence[str] = ("in_row", "row_end"),
         init_noise_scale: float = 1.0,
         control_hz: int = CONTROL_HZ,
-        image_height: int = IMAGE_SIZE[0],
-        image_width: int = IMAGE_SIZE[1],
-        camera_hfov_deg: float = 90.0,
+        cameras: str | Sequence[CameraSpec | dict[str, Any]] | None = None,
+        image_height: int | None = None,
+        image_width: int | None = None,
+        camera_hfov_deg: float | None = None,
         camera_noise: bool = True,
         odometry_noise: tuple[float, float] = (0.01, 0.03),
         state_features: Sequence[str] = PAPER_STATE,
@@ -165,17 +162,14 @@ class CornRowTurnEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not 1 <= control_hz <= 50:
             raise ValueError(f"control_hz must be in 1..50, got {control_hz}")
-        if not (16 <= image_height <= 1024 and 16 <= image_width <= 1024):
-            raise ValueError(f"image size must be within 16..1024 pixels, got {image_height}x{image_width}")
-        if not 20.0 <= camera_hfov_deg <= 150.0:
-            raise ValueError(f"camera_hfov_deg must be in [20, 150], got {camera_hfov_deg}")
+        self.cameras: Rig = resolve_rig(
+            cameras, height=image_height, width=image_width, hfov_deg=camera_hfov_deg
+        )
         if init_noise_scale < 0:
             raise ValueError(f"init_noise_scale must be >= 0, got {init_noise_scale}")
         self.render_mode = render_mode
         self.init_noise_scale = float(init_noise_scale)
         self.control_dt = 1.0 / control_hz
-        self.image_size = (image_height, image_width)
-        self.camera_hfov_deg = float(camera_hfov_deg)
         self.camera_noise = camera_noise
         self.odometry_noise = np.asarray(odometry_noise, dtype=np.float64)
         self.render_birdseye = render_birdseye
@@ -187,10 +181,11 @@ class CornRowTurnEnv(gym.Env):
         self.state_names = state_names(self.state_features)
         self.metadata = {**self.metadata, "render_fps": control_hz}
 
-        image = spaces.Box(0, 255, (image_height, image_width, 3), np.uint8)
         self.observation_space = spaces.Dict(
             {
-                "pixels": spaces.Dict({cam: image for cam in CAMERAS}),
+                "pixels": spaces.Dict(
+                    {c.name: spaces.Box(0, 255, (*c.shape, 3), np.uint8) for c in self.cameras}
+                ),
                 "agent_pos": spaces.Box(-np.inf, np.inf, (len(self.state_names),), np.float32),
             }
         )
@@ -204,7 +199,7 @@ class CornRowTurnEnv(gym.Env):
         self._rig: CameraRig | None = None
         self.lidar: Lidar | None = None
         """The 2-D lidar, when the state holds it."""
-        self._images: np.ndarray | None = None
+        self._images: list[np.ndarray] | None = None
         self.task_description = ""
 
     # -- gymnasium API ----------------------------------------------------------------------------------
@@ -228,9 +223,8 @@ class CornRowTurnEnv(gym.Env):
         self.world = build_world(
             field,
             rng,
-            image_size=self.image_size,
-            camera_hfov_deg=self.camera_hfov_deg,
-            birdseye_size=2 * self.image_size[0],
+            cameras=self.cameras,
+            birdseye_size=2 * max(c.height for c in self.cameras),
             lod_distance=self.corn_lod_distance,
         )
         self.data = mujoco.MjData(self.world.model)
@@ -270,21 +264,48 @@ class CornRowTurnEnv(gym.Env):
         return self._observation(), reward, terminated, False, self._info(status, in_contact, command)
 
     def render(self) -> np.ndarray | None:
-        """The three cameras side by side (left, front, right), with a bird's-eye view on the right."""
+        """The cameras side by side (`VIEW_ORDER`'s left, front, right first, then the rig's others) at
+        one height, with a bird's-eye view on the right."""
         if self.render_mode != "rgb_array" or self._images is None:
             return None
-        h, w = self.image_size
-        scale = max(1, 192 // h)
-        cams = np.concatenate([self._images[CAMERAS.index(cam)] for cam in VIEW_ORDER], axis=1)
-        frame = cv2.resize(cams, (3 * w * scale, h * scale), interpolation=cv2.INTER_NEAREST)
+        names = [c.name for c in self.cameras]
+        order = [n for n in VIEW_ORDER if n in names] + [n for n in names if n not in VIEW_ORDER]
+        images = [self._images[names.index(n)] for n in order]
+        height = max(img.shape[0] for img in images)
+        height *= max(1, 192 // height)
+        cams = np.concatenate(
+            [
+                cv2.resize(
+                    img,
+                    (round(img.shape[1] * height / img.shape[0]), height),
+                    interpolation=cv2.INTER_NEAREST,
+                )
+                for img in images
+            ],
+            axis=1,
+        )
         if self.render_birdseye:
-            frame = np.concatenate([frame, self.birdseye(h * scale)], axis=1)
-        return frame
+            cams = np.concatenate([cams, self.birdseye(height)], axis=1)
+        return cams
 
     def close(self) -> None:
         if self._rig is not None:
             self._rig.close()
             self._rig = None
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """The (height, width) every camera shares; ValueError if their sizes differ."""
+        sizes = {c.shape for c in self.cameras}
+        if len(sizes) > 1:
+            raise ValueError(f"the cameras' image sizes differ ({sorted(sizes)}); give them one size")
+        return sizes.pop()
+
+    @property
+    def camera_hfov_deg(self) -> float | None:
+        """The horizontal field of view (degrees) every camera shares, or None if they differ."""
+        fovs = {c.hfov_deg for c in self.cameras}
+        return fovs.pop() if len(fovs) == 1 else None
 
     # -- privileged state ---------------------------------------------------------------------------------
 
@@ -357,7 +378,7 @@ class CornRowTurnEnv(gym.Env):
 
     def _camera_rig(self) -> CameraRig:
         if self._rig is None:
-            self._rig = CameraRig(CAMERAS, *self.image_size)
+            self._rig = CameraRig(self.cameras)
         return self._rig
 
     # -- reset, piece by piece (the draws stay in this order: a seed's episode depends on it) -----------
@@ -429,9 +450,16 @@ class CornRowTurnEnv(gym.Env):
         if self.camera_noise:  # exposure and white balance per episode, sensor noise per frame
             gain = rng.uniform(*a.exposure_gain) * rng.uniform(*a.white_balance_gain, 3)
             self._lut = np.clip(np.arange(256)[None, :, None] * gain, 0, 255).astype(np.uint8)  # (1, 256, 3)
-            shape = (NOISE_BANK, len(CAMERAS), *self.image_size, 3)
-            noise = rng.standard_normal(shape, np.float32) * rng.uniform(*a.sensor_noise_std)
-            self._noise = noise.astype(np.int16)
+            # One draw for all cameras, split per camera and bank entry.
+            sizes = [c.height * c.width * 3 for c in self.cameras]
+            noise = rng.standard_normal((NOISE_BANK, sum(sizes)), np.float32) * rng.uniform(
+                *a.sensor_noise_std
+            )
+            parts = np.split(noise.astype(np.int16), np.cumsum(sizes)[:-1], axis=1)
+            self._noise = [
+                [p.reshape(*c.shape, 3) for p, c in zip(bank, self.cameras, strict=True)]
+                for bank in zip(*parts, strict=True)
+            ]
 
     def _initial_pose(
         self, field: Field, task: Task, init: str, rng: np.random.Generator
@@ -468,9 +496,11 @@ class CornRowTurnEnv(gym.Env):
         self._images = images
         rng = self.np_random
         if self.camera_noise:
-            toned = cv2.LUT(images.reshape(-1, images.shape[2], 3), self._lut).reshape(images.shape)
-            noisy = toned.astype(np.int16) + self._noise[int(rng.integers(NOISE_BANK))]
-            images = np.clip(noisy, 0, 255).astype(np.uint8)
+            bank = self._noise[int(rng.integers(NOISE_BANK))]
+            images = [
+                np.clip(cv2.LUT(img, self._lut).astype(np.int16) + noise, 0, 255).astype(np.uint8)
+                for img, noise in zip(images, bank, strict=True)
+            ]
         self._measured = self.velocity + rng.normal(0.0, 1.0, 2) * self.odometry_noise
         parts = {
             "velocity": self._measured,
@@ -481,7 +511,7 @@ class CornRowTurnEnv(gym.Env):
         if self.lidar is not None:
             parts["lidar"] = self.lidar.sectors(self.world.model, self.data, rng)
         return {
-            "pixels": {cam: images[i] for i, cam in enumerate(CAMERAS)},
+            "pixels": {c.name: img for c, img in zip(self.cameras, images, strict=True)},
             "agent_pos": np.concatenate([parts[f] for f in self.state_features]).astype(np.float32),
         }
 

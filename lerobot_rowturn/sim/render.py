@@ -1,9 +1,10 @@
-"""Offscreen rendering of the robot's three cameras (and a bird's-eye view) with one GL context.
+"""Offscreen rendering of the robot's cameras (and a bird's-eye view) with one GL context.
 
-The three cameras are drawn side by side into one offscreen buffer that is read back once, which is
-cheaper on a CPU renderer than three `mujoco.Renderer` calls. Static geoms given with their bounding boxes
-(the corn's mesh pieces) are left out of a camera's scene when their box is wholly outside its view, which
-changes no pixel and saves a CPU renderer the vertex work of the field behind and beside each camera.
+The cameras of the rig (`envs.cameras`) are drawn side by side into one offscreen buffer that is read back
+once, which is cheaper on a CPU renderer than a `mujoco.Renderer` call per camera. Static geoms given with
+their bounding boxes (the corn's mesh pieces) are left out of a camera's scene when their box is wholly
+outside its view, which changes no pixel and saves a CPU renderer the vertex work of the field behind and
+beside each camera.
 The GL context is created on first use (so envs can be built in a parent process and used in
 forkserver workers) and the MuJoCo render context is rebuilt whenever the model changes (every reset).
 """
@@ -16,6 +17,8 @@ from typing import Any
 
 import mujoco
 import numpy as np
+
+from lerobot_rowturn.envs.cameras import Rig
 
 CORN_GROUP = 1
 """Geom group of the corn meshes, hidden from above so the robot under the canopy stays visible."""
@@ -54,10 +57,13 @@ def _gl_context(width: int, height: int):
 
 
 class CameraRig:
-    """Renders named model cameras into (n, H, W, 3) uint8 arrays."""
+    """Renders the model's cameras of a rig, each at its own image size, into (H, W, 3) uint8 arrays."""
 
-    def __init__(self, cameras: tuple[str, ...], height: int, width: int) -> None:
-        self.cameras, self.height, self.width = cameras, height, width
+    def __init__(self, cameras: Rig) -> None:
+        self.cameras = cameras
+        self._left = np.cumsum([0, *(c.width for c in cameras)])
+        """Each camera's first column in the buffer, and the buffer's width last."""
+        self._height = max(c.height for c in cameras)
         self._gl: Any = None
         self._ctx: mujoco.MjrContext | None = None
         self._model: mujoco.MjModel | None = None
@@ -83,11 +89,11 @@ class CameraRig:
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
         self._scene = mujoco.MjvScene(model, maxgeom=model.ngeom + 100)
-        for cam, name in zip(self._cams, self.cameras, strict=True):
+        for cam, spec in zip(self._cams, self.cameras, strict=True):
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
-            cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
+            cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, spec.name)
             if cam.fixedcamid < 0:
-                raise ValueError(f"model has no camera named {name!r}")
+                raise ValueError(f"model has no camera named {spec.name!r}")
         self._model = model
 
     def render(
@@ -95,27 +101,33 @@ class CameraRig:
         model: mujoco.MjModel,
         data: mujoco.MjData,
         cullable: tuple[np.ndarray, np.ndarray] | None = None,
-    ) -> np.ndarray:
-        """All cameras, as (n_cameras, H, W, 3) uint8; ``cullable``: (geom ids, (k, 8, 3) world corners of
-        their bounding boxes) of static geoms to leave out of the cameras that cannot see them."""
+    ) -> list[np.ndarray]:
+        """Each camera's image, (H, W, 3) uint8 at its size; ``cullable``: (geom ids, (k, 8, 3) world
+        corners of their bounding boxes) of static geoms to leave out of the cameras that cannot see them."""
         self._bind(model)
-        h, w, n = self.height, self.width, len(self.cameras)
+        height, width = self._height, int(self._left[-1])
         scene = self._scene
         assert scene is not None
         lights: list[tuple[np.ndarray, np.ndarray]] = []
-        for i, cam in enumerate(self._cams):
-            self._update_scene(model, data, cam, cullable, w / h)
+        for i, (cam, spec) in enumerate(zip(self._cams, self.cameras, strict=True)):
+            self._update_scene(model, data, cam, cullable, spec.width / spec.height)
             # The headlight shines from the first camera in every view, as when the scene was updated once.
             if i == 0:
                 lights = [(light.pos.copy(), light.dir.copy()) for light in scene.lights[: scene.nlight]]
             else:
                 for light, (pos, direction) in zip(scene.lights[: scene.nlight], lights, strict=True):
                     light.pos[:], light.dir[:] = pos, direction
-            mujoco.mjr_render(mujoco.MjrRect(i * w, 0, w, h), scene, self._ctx)
-        if self._buffer.size != h * n * w * 3:
-            self._buffer = np.empty((h, n * w, 3), np.uint8)
-        mujoco.mjr_readPixels(self._buffer, None, mujoco.MjrRect(0, 0, n * w, h), self._ctx)
-        return self._buffer[::-1].reshape(h, n, w, 3).transpose(1, 0, 2, 3).copy()
+            mujoco.mjr_render(
+                mujoco.MjrRect(int(self._left[i]), 0, spec.width, spec.height), scene, self._ctx
+            )
+        if self._buffer.shape != (height, width, 3):
+            self._buffer = np.empty((height, width, 3), np.uint8)
+        mujoco.mjr_readPixels(self._buffer, None, mujoco.MjrRect(0, 0, width, height), self._ctx)
+        # GL's rows run bottom-up; each camera fills the bottom rows of its columns.
+        return [
+            self._buffer[c.height - 1 :: -1, x : x + c.width].copy()
+            for c, x in zip(self.cameras, self._left, strict=False)
+        ]
 
     def _update_scene(
         self,

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from lerobot_rowturn.constants import CAMERAS
 from lerobot_rowturn.envs import SCENE_XML
+from lerobot_rowturn.envs.cameras import Rig
 from lerobot_rowturn.sim import corn
 from lerobot_rowturn.sim.field import Field
 from lerobot_rowturn.sim.render import CORN_GROUP, UNUSED_DETAIL_GROUP
@@ -124,15 +124,14 @@ def build_world(
     field: Field,
     rng: np.random.Generator,
     *,
-    image_size: tuple[int, int],
-    camera_hfov_deg: float,
+    cameras: Rig,
     birdseye_size: int,
     lod_distance: float | None = None,
 ) -> World:
-    """Compile the scene for ``field``; ``image_size`` is the cameras' (height, width); ``lod_distance``
-    (m): draw the corn farther than this from the robot coarse (`CornPieces`)."""
+    """Compile the scene for ``field`` with the robot carrying ``cameras``; ``lod_distance`` (m): draw the
+    corn farther than this from the robot coarse (`CornPieces`)."""
     spec = mujoco.MjSpec.from_file(str(SCENE_XML))
-    _set_cameras(spec, image_size, camera_hfov_deg, birdseye_size)
+    _add_cameras(spec, cameras, birdseye_size)
     soil_rgb = _add_ground(spec, field, rng)
     levels = corn.DETAIL_LEVELS if lod_distance is not None else 1
     pieces = _add_corn(spec, field, rng, levels)
@@ -153,16 +152,17 @@ def build_world(
     return World(model=model, field=field, plant_geom0=plant_geom0, corn=corn_pieces)
 
 
-def _set_cameras(
-    spec: mujoco.MjSpec, image_size: tuple[int, int], camera_hfov_deg: float, birdseye_size: int
-) -> None:
-    """The cameras' vertical field of view for ``camera_hfov_deg`` and an offscreen buffer for them all."""
-    height, width = image_size
-    spec.visual.global_.offwidth = max(3 * width + birdseye_size, 640)
-    spec.visual.global_.offheight = max(height, birdseye_size, 480)
-    fovy = np.rad2deg(2 * np.arctan(np.tan(np.deg2rad(camera_hfov_deg) / 2) * height / width))
-    for name in CAMERAS:
-        spec.camera(name).fovy = float(fovy)
+def _add_cameras(spec: mujoco.MjSpec, cameras: Rig, birdseye_size: int) -> None:
+    """The ``cameras`` on the robot's base, each with the vertical field of view of its horizontal one
+    and its image's aspect, and an offscreen buffer for them all side by side (`render.CameraRig`)."""
+    base = spec.body("base")
+    for cam in cameras:
+        fovy = np.rad2deg(2 * np.arctan(np.tan(np.deg2rad(cam.hfov_deg) / 2) * cam.height / cam.width))
+        camera = base.add_camera(name=cam.name, pos=list(cam.pos), fovy=float(fovy))
+        camera.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+        camera.alt.xyaxes = cam.xyaxes
+    spec.visual.global_.offwidth = max(sum(c.width for c in cameras) + birdseye_size, 640)
+    spec.visual.global_.offheight = max(*(c.height for c in cameras), birdseye_size, 480)
 
 
 def _add_ground(spec: mujoco.MjSpec, field: Field, rng: np.random.Generator) -> np.ndarray:
