@@ -13,7 +13,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.constants import CAMERAS, STATE_FEATURES
+from lerobot_rowturn.constants import STATE_FEATURES
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
 from lerobot_rowturn.data.ray_tasks import add_ray_argument
@@ -42,8 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cameras",
-        default=",".join(CAMERAS),
-        help="comma-separated cameras whose videos to write, or none (a state-only dataset)",
+        default="all",
+        help="comma-separated cameras whose videos to write, all (those the raw episodes recorded) or none"
+        " (a state-only dataset)",
     )
     parser.add_argument(
         "--no-extras",
@@ -106,7 +107,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         state=[n.strip() for n in args.state.split(",")] if args.state else None,
         environment_state=_entries(args.environment_state) if args.environment_state else None,
         extras=not args.no_extras,
-        cameras=[] if args.cameras == "none" else [c.strip() for c in args.cameras.split(",") if c.strip()],
+        cameras=None
+        if args.cameras == "all"
+        else []
+        if args.cameras == "none"
+        else [c.strip() for c in args.cameras.split(",") if c.strip()],
         vcodec=args.vcodec,
         crf=args.crf,
         workers=args.workers,

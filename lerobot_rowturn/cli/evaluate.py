@@ -152,6 +152,8 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         "state_features": "[" + ",".join(cfg.state_features) + "]",
         "environment_state_features": "[" + ",".join(cfg.environment_state_features) + "]",
         "metrics_path": cfg.metrics_path,
+        # The camera rig the policy was trained with: its cameras and, if it set one, their field of view.
+        **{k: trained[k] for k in ("cameras", "camera_hfov_deg") if trained.get(k) is not None},
     }
     command = [
         sys.executable,

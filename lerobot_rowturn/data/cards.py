@@ -11,8 +11,6 @@ from __future__ import annotations
 import ast
 import importlib.util
 import json
-import math
-import xml.etree.ElementTree as ET
 from collections import Counter
 from functools import cache
 from pathlib import Path
@@ -24,7 +22,7 @@ from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
 from lerobot_rowturn.data.episodes import UNKNOWN_INT
 from lerobot_rowturn.data.schema import EXTRAS, MAIN_FEATURES, SIDECAR, dataset_cameras
 from lerobot_rowturn.datasets_cards import CARDS_DIR
-from lerobot_rowturn.envs import ROBOT_XML
+from lerobot_rowturn.envs.cameras import CameraSpec, load_rig
 
 TEMPLATE = CARDS_DIR / "cornrowturn.md"
 TAGS = ["LeRobot", "rowturn", "agriculture", "under-canopy", "row-turning", "mujoco", "simulation"]
@@ -89,21 +87,21 @@ def state_docs() -> dict[str, tuple[str, str]]:
     }
 
 
-def camera_poses() -> list[dict[str, Any]]:
-    """Each camera of the robot's MJCF: its position and viewing direction in the robot frame."""
-    poses = []
-    for cam in ET.parse(ROBOT_XML).getroot().iter("camera"):
-        x, y = (list(map(float, cam.get("xyaxes").split()))[i : i + 3] for i in (0, 3))
-        view = [-(x[1] * y[2] - x[2] * y[1]), -(x[2] * y[0] - x[0] * y[2]), -(x[0] * y[1] - x[1] * y[0])]
-        poses.append(
-            {
-                "name": cam.get("name"),
-                "pos": ", ".join(cam.get("pos").split()),
-                "yaw": round(math.degrees(math.atan2(view[1], view[0]))),
-                "pitch": round(math.degrees(math.asin(view[2] / math.hypot(*view)))),
-            }
-        )
-    return poses
+def camera_poses(rig: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """Each camera of a recorded ``camera_rig`` (None: the default rig, for episodes recorded before
+    rigs were): its position and viewing direction in the robot frame, and a recorded rig's horizontal
+    field of view."""
+    cameras = [CameraSpec(**c) for c in rig] if rig else load_rig()
+    return [
+        {
+            "name": c.name,
+            "pos": ", ".join(f"{v:g}" for v in c.pos),
+            "yaw": f"{c.yaw_deg:g}",
+            "pitch": f"{c.pitch_deg:g}",
+            "hfov": f"{c.hfov_deg:g}" if rig else None,
+        }
+        for c in cameras
+    ]
 
 
 def _ranges(seeds: list[int]) -> str:
@@ -194,7 +192,7 @@ def card_context(root: Path, repo_id: str) -> dict[str, Any]:
         "presets": presets,
         "robot_type": info.get("robot_type"),
         "robot": next((r["robot"] for r in raw if r.get("robot")), None),
-        "cameras": camera_poses(),
+        "cameras": camera_poses(next((r["camera_rig"] for r in raw if r.get("camera_rig")), None)),
         "stored_cameras": stored,
         "image_shape": video.get("shape") or rows[0]["image_shape"],
         "hfov": ", ".join(sorted({f"{r['camera_hfov_deg']:g}" for r in raw if r.get("camera_hfov_deg")}))

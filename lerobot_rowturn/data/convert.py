@@ -34,7 +34,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from lerobot_rowturn.constants import CAMERAS, SEGMENTS
+from lerobot_rowturn.constants import SEGMENTS
 from lerobot_rowturn.data.episodes import (
     PAPER_STATE_NAMES,
     SOURCES,
@@ -132,6 +132,7 @@ def _row(
         "field": m.get("field"),
         "control_hz": m.get("control_hz"),
         "camera_hfov_deg": m.get("camera_hfov_deg"),
+        "camera_rig": m.get("camera_rig"),
         "robot": m.get("robot"),
         "image_shape": m["image_shape"],
         "outcome": m["outcome"],
@@ -531,7 +532,7 @@ def convert(
     sources: Sequence[str] | None = None,
     state: Sequence[str] | None = None,
     environment_state: Sequence[str] | None = None,
-    cameras: Sequence[str] = CAMERAS,
+    cameras: Sequence[str] | None = None,
     extras: bool = True,
     vcodec: str | None = None,
     crf: int | None = None,
@@ -555,7 +556,8 @@ def convert(
     (``["v", "omega"]``, the paper's). ``environment_state`` names recorded state entries to write as
     ``observation.environment_state`` instead (e.g. the lidar's, for a policy without images; LeRobot's
     diffusion policy conditions on it beside ``observation.state``). ``cameras`` are those whose videos
-    the dataset holds (none: a state-only dataset, which trains without decoding video). Without
+    the dataset holds (None: those the first raw episode recorded, or the dataset's when appending; none:
+    a state-only dataset, which trains without decoding video). Without
     ``extras`` the dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with
     every column). ``workers > 1`` writes shards in forkserver processes (which exit with this one, even
     when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
@@ -572,8 +574,6 @@ def convert(
     """
     apart = tuple(environment_state or ())
     _check_options(crash_segments, sources, state, apart, workers)
-    if unknown := [c for c in cameras if c not in CAMERAS]:
-        raise ValueError(f"unknown camera(s) {unknown}; cameras are {list(CAMERAS)}")
     root = Path(root).absolute()
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
@@ -582,8 +582,9 @@ def convert(
     start = time.perf_counter()
 
     kept = tuple(state) if state is not None else None
+    cameras = tuple(cameras) if cameras is not None else None
     if append:
-        target = _append_target(root, vcodec, crf, kept, apart, tuple(cameras), extras)
+        target = _append_target(root, vcodec, crf, kept, apart, cameras, extras)
     else:
         encoder = encoder_config(vcodec or "h264", crf)
         target = _Target(
@@ -591,7 +592,7 @@ def convert(
             kept is not None,
             state=kept,
             environment_state=apart,
-            cameras=tuple(cameras),
+            cameras=cameras,
             extras=extras,
         )
     seen = {_identity(row) for row in target.old_rows}
@@ -608,6 +609,7 @@ def convert(
         skip_bad,
         seen,
     )
+    target.cameras = target.cameras if target.cameras is not None else tuple(scan.items[0].episode.cameras)
     out = _write_dataset(root, repo_id, target, scan.items, workers, ray, append, skip_bad, command, progress)
 
     seconds = time.perf_counter() - start
@@ -696,7 +698,8 @@ class _Target:
     shape: tuple[int, ...] | None = None
     state: tuple[str, ...] | None = None
     environment_state: tuple[str, ...] = ()
-    cameras: tuple[str, ...] = CAMERAS
+    cameras: tuple[str, ...] | None = None
+    """None: those the raw episodes recorded."""
     old_rows: list[dict[str, Any]] = field(default_factory=list)
     extras: bool = True
 
@@ -707,7 +710,7 @@ def _append_target(
     crf: int | None,
     state: tuple[str, ...] | None,
     environment_state: tuple[str, ...],
-    cameras: tuple[str, ...],
+    cameras: tuple[str, ...] | None,
     extras: bool,
 ) -> _Target:
     """The `_Target` of the dataset at ``root`` to append to; ``state``, if named, must be its state,
@@ -723,7 +726,7 @@ def _append_target(
             f" state is {list(apart)}"
         )
     have = tuple(dataset_cameras(info["features"]))
-    if cameras != have:
+    if cameras is not None and cameras != have:
         raise ValueError(f"cannot append cameras {list(cameras)} to {root}, whose cameras are {list(have)}")
     if extras != any(k.startswith("info.") for k in info["features"]):
         which = ("with", "none") if extras else ("without", "them")

@@ -4,10 +4,12 @@ Format version 1, one folder per episode (no pickle anywhere)::
 
     <episode_id>/
       meta.json          version, source, seed, field preset and parameters, field summary, task,
-                         initial condition and pose, fps, cameras, image shape, num_frames, outcome
+                         initial condition and pose, fps, cameras (their names; a simulated episode's
+                         ``camera_rig`` also holds their poses), image shape, num_frames, outcome
       steps.npz          per-frame arrays, all of length num_frames (see `STEP_FIELDS`)
-      front.mp4 left.mp4 right.mp4   the camera streams, H.264 (CRF 17, yuv444p, BT.601), one frame per step;
-                         the same seed and settings give the same bytes in any process
+      <camera>.mp4       one camera stream per camera (front.mp4 left.mp4 right.mp4 with the default rig),
+                         H.264 (CRF 17, yuv444p, BT.601), one frame per step; the same seed and settings
+                         give the same bytes in any process
 
 Frame ``t`` holds the observation seen before step ``t`` (images, ``state``) and the ``action`` the
 source chose for it, the convention LeRobotDataset uses. Episodes are written into a hidden temporary
@@ -21,6 +23,7 @@ import os
 import shutil
 import uuid
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,18 +97,30 @@ class Episode:
     def num_frames(self) -> int:
         return int(self.meta["num_frames"])
 
+    @property
+    def cameras(self) -> list[str]:
+        """The cameras the episode recorded, in its order."""
+        return recorded_cameras(self.meta)
+
     def frames(self, camera: str) -> np.ndarray:
         """All frames of one camera, (num_frames, H, W, 3) uint8."""
-        if camera not in CAMERAS:
-            raise EpisodeError(self.path, camera, f"unknown camera; cameras are {list(CAMERAS)}")
+        if camera not in self.cameras:
+            raise EpisodeError(self.path, camera, f"unknown camera; the episode's cameras are {self.cameras}")
         return _decode(self.path / f"{camera}.mp4", self.path, camera, self.meta)
 
 
 class EpisodeWriter:
-    """Streams one episode to a temporary folder; `save` moves it into place, `discard` deletes it."""
+    """Streams one episode to a temporary folder; `save` moves it into place, `discard` deletes it.
+    ``cameras``: the names of the cameras recorded, all at ``image_shape``."""
 
     def __init__(
-        self, out_dir: Path, episode_id: str, meta: dict[str, Any], fps: int, image_shape: tuple[int, int]
+        self,
+        out_dir: Path,
+        episode_id: str,
+        meta: dict[str, Any],
+        fps: int,
+        image_shape: tuple[int, int],
+        cameras: Sequence[str] = CAMERAS,
     ):
         self.out_dir, self.episode_id = Path(out_dir), episode_id
         self.final = self.out_dir / episode_id
@@ -115,11 +130,12 @@ class EpisodeWriter:
         self.tmp = self.out_dir / f"{TMP_PREFIX}{episode_id}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
         self.tmp.mkdir()
         self.meta = {**meta, "version": FORMAT_VERSION, "episode_id": episode_id, "fps": fps}
-        self.meta.update(cameras=list(CAMERAS), image_shape=[*image_shape, 3])
+        self.cameras = list(cameras)
+        self.meta.update(cameras=self.cameras, image_shape=[*image_shape, 3])
         self._steps: dict[str, list] = {k: [] for k in STEP_FIELDS}
         self._containers, self._streams = {}, {}
         h, w = image_shape
-        for cam in CAMERAS:
+        for cam in self.cameras:
             container = av.open(str(self.tmp / f"{cam}.mp4"), mode="w")
             stream = container.add_stream("libx264", rate=fps)
             stream.width, stream.height, stream.pix_fmt = w, h, "yuv444p"
@@ -129,11 +145,11 @@ class EpisodeWriter:
             self._containers[cam], self._streams[cam] = container, stream
 
     def add(self, images: dict[str, np.ndarray], **step: Any) -> None:
-        """Append one frame: the three camera images and every field of `STEP_FIELDS`."""
+        """Append one frame: an image per camera and every field of `STEP_FIELDS`."""
         missing = set(STEP_FIELDS) - set(step)
         if missing:
             raise ValueError(f"step is missing fields {sorted(missing)}")
-        for cam in CAMERAS:
+        for cam in self.cameras:
             frame = av.VideoFrame.from_ndarray(rgb_to_yuv444(images[cam]), format="yuv444p")
             for packet in self._streams[cam].encode(frame):
                 self._containers[cam].mux(packet)
@@ -246,10 +262,15 @@ def read_episode(path: Path) -> Episode:
             raise EpisodeError(path, key, f"has shape {a.shape}, expected {(n, *shape)} (num_frames = {n})")
         if a.dtype.kind == "f" and key not in unknown and not np.all(np.isfinite(a)):
             raise EpisodeError(path, key, "contains NaN or inf")
-    for cam in CAMERAS:
+    for cam in recorded_cameras(meta):
         if not (path / f"{cam}.mp4").is_file():
             raise EpisodeError(path, cam, f"camera stream {cam}.mp4 is missing")
     return Episode(path=path, meta=meta, steps=steps)
+
+
+def recorded_cameras(meta: dict[str, Any]) -> list[str]:
+    """The names of the cameras an episode recorded (every episode of format 1 lists them)."""
+    return list(meta.get("cameras", CAMERAS))
 
 
 def state_names(meta: dict[str, Any]) -> list[str]:

@@ -36,6 +36,7 @@ def episode_meta(env: CornRowTurnEnv, source: str, seed: int | None) -> dict[str
         "initial_pose": env.initial_pose.tolist(),
         "control_hz": round(1.0 / env.control_dt),
         "camera_hfov_deg": env.camera_hfov_deg,
+        "camera_rig": [c.to_dict() for c in env.cameras],
         "state_names": list(env.state_names),
         "robot": robot_facts(),
     }
@@ -80,6 +81,7 @@ def run_episode(
             {**episode_meta(base, source, seed), **(extra_meta or {})},
             fps=base.metadata["render_fps"],
             image_shape=base.image_size,
+            cameras=[c.name for c in base.cameras],
         )
     steps, reason = 0, None
     try:

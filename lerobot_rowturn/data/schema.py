@@ -55,14 +55,13 @@ def features_for(
     cameras: Sequence[str] = CAMERAS,
     extras: bool = True,
 ) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), a state named
-    ``state``, if any an environment state named ``environment_state``, and with ``extras`` the
-    `EXTRAS`."""
+    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), in that order,
+    a state named ``state``, if any an environment state named ``environment_state``, and with
+    ``extras`` the `EXTRAS`."""
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
         f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
-        for cam in CAMERAS
-        if cam in cameras
+        for cam in cameras
     }
     feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
     if environment_state:
@@ -78,5 +77,6 @@ def features_for(
 
 
 def dataset_cameras(features: dict[str, Any]) -> list[str]:
-    """The cameras whose videos a dataset with these ``features`` holds, in `CAMERAS` order."""
-    return [cam for cam in CAMERAS if f"observation.images.{cam}" in features]
+    """The cameras whose videos a dataset with these ``features`` holds, in their order."""
+    prefix = "observation.images."
+    return [key.removeprefix(prefix) for key in features if key.startswith(prefix)]

@@ -21,7 +21,8 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 
 from lerobot_rowturn import ENV_ID
-from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
+from lerobot_rowturn.constants import IMAGE_SIZE, MAX_EPISODE_STEPS, RANDOM, RANDOM_ALIASES
+from lerobot_rowturn.envs.cameras import Rig, resolve_rig
 from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
 from lerobot_rowturn.sim.env import PAPER_STATE, state_names
 
@@ -88,12 +89,18 @@ def _make_env(
 @EnvConfig.register_subclass("cornrowturn")
 @dataclass
 class CornRowTurnEnvConfig(EnvConfig):
-    """CornRowTurn-v0 for LeRobot: three cameras ``observation.images.{front,left,right}`` and
-    ``observation.state`` (the ``state_features``, by default the measured ``[v, omega]``, less those
-    in ``environment_state_features``, which go to ``observation.environment_state``); action ``[v, omega]``.
+    """CornRowTurn-v0 for LeRobot: an image per camera of the rig, ``observation.images.<camera>`` (by
+    default the paper's ``front``, ``left`` and ``right``), and ``observation.state`` (the
+    ``state_features``, by default the measured ``[v, omega]``, less those in
+    ``environment_state_features``, which go to ``observation.environment_state``); action ``[v, omega]``.
 
     ``direction`` and ``initial_condition`` take one value or ``random`` (drawn per episode; ``both``, the
     older name, is an alias, so older checkpoints' configs still load).
+
+    ``cameras`` names the camera rig: a bundled rig (``cameras``, the default, or ``stereo_rear``) or the
+    path of a rig file (docs/cameras.md). ``image_height`` and ``image_width`` are every camera's size
+    (LeRobot's policies stack the cameras' images, so they share one); ``camera_hfov_deg``, where given,
+    is every camera's field of view (None: each camera's own in the rig).
     """
 
     task: str | None = ENV_ID
@@ -105,9 +112,10 @@ class CornRowTurnEnvConfig(EnvConfig):
     start_lane: int | None = None
     initial_condition: str = RANDOM
     init_noise_scale: float = 1.0
+    cameras: str | None = None
     image_height: int = IMAGE_SIZE[0]
     image_width: int = IMAGE_SIZE[1]
-    camera_hfov_deg: float = 90.0
+    camera_hfov_deg: float | None = None
     state_features: list[str] = field(default_factory=lambda: list(PAPER_STATE))
     """What the robot measures (`constants.STATE_FEATURES`); the paper's is ``[velocity]``."""
     environment_state_features: list[str] = field(default_factory=list)
@@ -128,22 +136,28 @@ class CornRowTurnEnvConfig(EnvConfig):
                 f"{self.state_features}"
             )
         # Visual keys already in policy form, so `--eval.recording=true` can name its dataset features.
-        image = PolicyFeature(type=FeatureType.VISUAL, shape=(self.image_height, self.image_width, 3))
+        images = {
+            f"observation.images.{c.name}": PolicyFeature(type=FeatureType.VISUAL, shape=(*c.shape, 3))
+            for c in self.rig
+        }
         self.features = {
             "action": PolicyFeature(type=FeatureType.ACTION, shape=(2,)),
             "agent_pos": PolicyFeature(type=FeatureType.STATE, shape=(len(state_names(kept)),)),
-            **{f"observation.images.{cam}": image for cam in CAMERAS},
+            **images,
         }
-        self.features_map = {
-            "action": "action",
-            "agent_pos": "observation.state",
-            **{f"observation.images.{cam}": f"observation.images.{cam}" for cam in CAMERAS},
-        }
+        self.features_map = {"action": "action", "agent_pos": "observation.state", **{k: k for k in images}}
         if apart:
             self.features["environment_state"] = PolicyFeature(
                 type=FeatureType.ENV, shape=(len(state_names(apart)),)
             )
             self.features_map["environment_state"] = "observation.environment_state"
+
+    @property
+    def rig(self) -> Rig:
+        """The cameras the env carries, with this config's image size and field of view."""
+        return resolve_rig(
+            self.cameras, height=self.image_height, width=self.image_width, hfov_deg=self.camera_hfov_deg
+        )
 
     @property
     def package_name(self) -> str:
@@ -166,6 +180,7 @@ class CornRowTurnEnvConfig(EnvConfig):
             ),
             "init_noise_scale": self.init_noise_scale,
             "control_hz": self.fps,
+            "cameras": self.cameras,
             "image_height": self.image_height,
             "image_width": self.image_width,
             "camera_hfov_deg": self.camera_hfov_deg,

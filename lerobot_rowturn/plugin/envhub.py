@@ -26,6 +26,7 @@ SETTINGS = (
     "initial_condition",
     "init_noise_scale",
     "episode_length",
+    "cameras",
     "image_height",
     "image_width",
     "camera_hfov_deg",

@@ -298,7 +298,10 @@ class CornRowTurnEnv(gym.Env):
         """The (height, width) every camera shares; ValueError if their sizes differ."""
         sizes = {c.shape for c in self.cameras}
         if len(sizes) > 1:
-            raise ValueError(f"the cameras' image sizes differ ({sorted(sizes)}); give them one size")
+            raise ValueError(
+                f"the cameras' image sizes differ ({sorted(sizes)}); raw episodes and datasets hold one"
+                " image size: give every camera the same height and width"
+            )
         return sizes.pop()
 
     @property
