@@ -25,9 +25,8 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.envs import ROBOT_XML
-
 from lerobot_rowturn.constants import CAMERA_HFOV_DEG, IMAGE_SIZE
+from lerobot_rowturn.envs import ROBOT_XML
 
 RIG_DIR = ROBOT_XML.parent
 """Where the bundled rigs live, one ``<name>.toml`` each, beside the robot's MJCF."""

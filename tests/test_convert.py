@@ -593,7 +593,6 @@ def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: 
     import inspect
 
     import mujoco
-    from lerobot_rowturn.envs import ROBOT_XML
 
     from lerobot_rowturn.constants import STATE_FEATURES
     from lerobot_rowturn.data import cards
@@ -605,7 +604,10 @@ def test_card_documents_sensors_and_limitations(raw: dict[str, Path], tmp_path: 
     card = (root / "README.md").read_text()
     assert "## Sensors" in card and "## Known limitations" in card
 
-    model = mujoco.MjModel.from_xml_path(str(ROBOT_XML))
+    env = CornRowTurnEnv(image_height=H, image_width=W)
+    env.reset(seed=0)
+    model = env.world.model  # the default rig's cameras, as the env adds them to the robot
+    env.close()
     for cam in CAMERAS:
         i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, cam)
         view = np.zeros(3)

@@ -3,8 +3,8 @@
 import mujoco
 import numpy as np
 import pytest
-from lerobot_rowturn.envs import ROBOT_XML
 
+from lerobot_rowturn.envs import ROBOT_XML
 from lerobot_rowturn.sim import robot
 
 

@@ -69,10 +69,19 @@ def task_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def add_image_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--image-height`` and ``--image-width``, defaulting to `constants.IMAGE_SIZE`."""
+    """``--cameras`` (the camera rig), ``--image-height`` and ``--image-width`` (defaulting to
+    `constants.IMAGE_SIZE`) and ``--camera-hfov-deg``."""
     height, width = IMAGE_SIZE
+    parser.add_argument(
+        "--cameras",
+        help="camera rig: a bundled rig's name (cameras, the default: the paper's three; stereo_rear) or a"
+        " rig file's path (docs/cameras.md)",
+    )
     parser.add_argument("--image-height", type=int, default=height, help="camera image height (pixels)")
     parser.add_argument("--image-width", type=int, default=width, help="camera image width (pixels)")
+    parser.add_argument(
+        "--camera-hfov-deg", type=float, help="every camera's horizontal field of view (default: the rig's)"
+    )
 
 
 def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
@@ -124,7 +133,9 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "rows_to_skip": args.rows_to_skip,
         "initial_condition": drawn(args.initial_condition, INITIAL_CONDITIONS),
         "init_noise_scale": args.init_noise_scale,
+        "cameras": args.cameras,
         "image_height": args.image_height,
         "image_width": args.image_width,
+        "camera_hfov_deg": args.camera_hfov_deg,
         "state_features": args.state_features,
     }

@@ -38,8 +38,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     settings = entry_settings(
         **task_settings(args),
         episode_length=args.episode_length,
+        cameras=args.cameras,
         image_height=args.image_height,
         image_width=args.image_width,
+        camera_hfov_deg=args.camera_hfov_deg,
         state_features=list(args.state_features),
     )
     with tempfile.TemporaryDirectory(prefix="rowturn-envhub-") as tmp:
