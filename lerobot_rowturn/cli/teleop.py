@@ -294,7 +294,8 @@ class TeleopSession:
         screen = self.screen
         screen.fill(PANEL)
         x = 0
-        for cam in VIEW_ORDER:
+        # The paper's cameras, those of them the rig has; a rig's other cameras are recorded, not shown.
+        for cam in [c for c in VIEW_ORDER if c in obs["pixels"]]:
             image = obs["pixels"][cam]
             h, w = image.shape[:2]
             size = (round(w * CAMERA_HEIGHT_PX / h), CAMERA_HEIGHT_PX)

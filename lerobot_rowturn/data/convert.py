@@ -34,13 +34,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from lerobot_rowturn.constants import SEGMENTS
+from lerobot_rowturn.constants import CAMERAS, SEGMENTS
 from lerobot_rowturn.data.episodes import (
     PAPER_STATE_NAMES,
     SOURCES,
     Episode,
     EpisodeError,
     _alive,
+    first_cameras,
     list_episodes,
     read_episode,
     state_names,
@@ -556,11 +557,11 @@ def convert(
     (``["v", "omega"]``, the paper's). ``environment_state`` names recorded state entries to write as
     ``observation.environment_state`` instead (e.g. the lidar's, for a policy without images; LeRobot's
     diffusion policy conditions on it beside ``observation.state``). ``cameras`` are those whose videos
-    the dataset holds (None: those the first raw episode recorded, or the dataset's when appending; none:
-    a state-only dataset, which trains without decoding video). Without
-    ``extras`` the dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with
-    every column). ``workers > 1`` writes shards in forkserver processes (which exit with this one, even
-    when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
+    the dataset holds (None: those the raw episodes recorded; none: a state-only dataset, which trains
+    without decoding video); an episode without one of them is a bad episode. Without ``extras`` the
+    dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with every column).
+    ``workers > 1`` writes shards in forkserver processes (which exit with this one, even when it is
+    killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
     ``if __name__ == "__main__":`` guard). With ``ray`` (an address, or `ray_tasks.LOCAL` for a local Ray
     of ``workers`` CPUs) the ``workers`` shards are Ray tasks instead, which on a cluster needs
     ``raw_dirs`` and ``root`` on a shared file system. Returns the run's summary, which lists skipped
@@ -574,6 +575,7 @@ def convert(
     """
     apart = tuple(environment_state or ())
     _check_options(crash_segments, sources, state, apart, workers)
+    cameras = first_cameras(raw_dirs) if cameras is None else cameras
     root = Path(root).absolute()
     command = (
         command or f"lerobot_rowturn.data.convert.convert({[str(d) for d in raw_dirs]}, {repo_id!r}, ...)"
@@ -582,9 +584,8 @@ def convert(
     start = time.perf_counter()
 
     kept = tuple(state) if state is not None else None
-    cameras = tuple(cameras) if cameras is not None else None
     if append:
-        target = _append_target(root, vcodec, crf, kept, apart, cameras, extras)
+        target = _append_target(root, vcodec, crf, kept, apart, tuple(cameras), extras)
     else:
         encoder = encoder_config(vcodec or "h264", crf)
         target = _Target(
@@ -592,7 +593,7 @@ def convert(
             kept is not None,
             state=kept,
             environment_state=apart,
-            cameras=cameras,
+            cameras=tuple(cameras),
             extras=extras,
         )
     seen = {_identity(row) for row in target.old_rows}
@@ -609,7 +610,6 @@ def convert(
         skip_bad,
         seen,
     )
-    target.cameras = target.cameras if target.cameras is not None else tuple(scan.items[0].episode.cameras)
     out = _write_dataset(root, repo_id, target, scan.items, workers, ray, append, skip_bad, command, progress)
 
     seconds = time.perf_counter() - start
@@ -698,8 +698,7 @@ class _Target:
     shape: tuple[int, ...] | None = None
     state: tuple[str, ...] | None = None
     environment_state: tuple[str, ...] = ()
-    cameras: tuple[str, ...] | None = None
-    """None: those the raw episodes recorded."""
+    cameras: tuple[str, ...] = CAMERAS
     old_rows: list[dict[str, Any]] = field(default_factory=list)
     extras: bool = True
 
@@ -710,7 +709,7 @@ def _append_target(
     crf: int | None,
     state: tuple[str, ...] | None,
     environment_state: tuple[str, ...],
-    cameras: tuple[str, ...] | None,
+    cameras: tuple[str, ...],
     extras: bool,
 ) -> _Target:
     """The `_Target` of the dataset at ``root`` to append to; ``state``, if named, must be its state,
@@ -726,7 +725,7 @@ def _append_target(
             f" state is {list(apart)}"
         )
     have = tuple(dataset_cameras(info["features"]))
-    if cameras is not None and cameras != have:
+    if cameras != have:
         raise ValueError(f"cannot append cameras {list(cameras)} to {root}, whose cameras are {list(have)}")
     if extras != any(k.startswith("info.") for k in info["features"]):
         which = ("with", "none") if extras else ("without", "them")

@@ -273,6 +273,16 @@ def recorded_cameras(meta: dict[str, Any]) -> list[str]:
     return list(meta.get("cameras", CAMERAS))
 
 
+def first_cameras(roots: Sequence[Path | str]) -> list[str]:
+    """The cameras of the first finished episode under ``roots`` (the default rig's if there is none;
+    a missing root is left to the caller)."""
+    for root in (Path(r) for r in roots):
+        for path in list_episodes(root) if root.is_dir() else ():
+            if (path / "meta.json").is_file():
+                return recorded_cameras(json.loads((path / "meta.json").read_text()))
+    return list(CAMERAS)
+
+
 def state_names(meta: dict[str, Any]) -> list[str]:
     """The names of the entries of an episode's ``state`` (older episodes: ``[v, omega]``)."""
     return list(meta.get("state_names", PAPER_STATE_NAMES))
