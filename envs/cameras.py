@@ -25,15 +25,13 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-from lerobot_rowturn.constants import CAMERA_HFOV_DEG, IMAGE_SIZE
+from lerobot_rowturn.constants import CAMERA_HFOV_DEG, IMAGE_SIZE, IMAGE_SIZE_RANGE
 from lerobot_rowturn.envs import ROBOT_XML
 
 RIG_DIR = ROBOT_XML.parent
 """Where the bundled rigs live, one ``<name>.toml`` each, beside the robot's MJCF."""
 DEFAULT_RIG = "cameras"
 """The bundled rig used unless another is named: the paper's three cameras."""
-IMAGE_LIMITS = (16, 1024)
-"""Smallest and largest image side (pixels)."""
 HFOV_LIMITS = (20.0, 150.0)
 """Smallest and largest horizontal field of view (degrees)."""
 SHARED_KEYS = ("hfov_deg", "height", "width")
@@ -63,7 +61,7 @@ class CameraSpec:
 
         if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
             raise bad("name", "must be a letter then letters, digits or _ (it names files and features)")
-        if len(self.pos) != 3 or not all(_real(v) for v in self.pos):
+        if not isinstance(self.pos, list | tuple) or len(self.pos) != 3 or not all(map(_real, self.pos)):
             raise bad("pos", f"must be three numbers [x, y, z] (m), got {self.pos!r}")
         for key in ("yaw_deg", "pitch_deg", "hfov_deg"):
             if not _real(getattr(self, key)):
@@ -72,16 +70,11 @@ class CameraSpec:
             raise bad("pitch_deg", f"must be within (-90, 90), got {self.pitch_deg}")
         if not HFOV_LIMITS[0] <= self.hfov_deg <= HFOV_LIMITS[1]:
             raise bad("hfov_deg", f"must be in {list(HFOV_LIMITS)}, got {self.hfov_deg}")
+        low, high = IMAGE_SIZE_RANGE
         for key in ("height", "width"):
             side = getattr(self, key)
-            if (
-                isinstance(side, bool)
-                or not isinstance(side, int)
-                or not IMAGE_LIMITS[0] <= side <= IMAGE_LIMITS[1]
-            ):
-                raise bad(
-                    key, f"must be an integer in {IMAGE_LIMITS[0]}..{IMAGE_LIMITS[1]} pixels, got {side!r}"
-                )
+            if isinstance(side, bool) or not isinstance(side, int) or not low <= side <= high:
+                raise bad(key, f"must be an integer in {low}..{high} pixels, got {side!r}")
         object.__setattr__(self, "pos", tuple(float(v) for v in self.pos))
 
     @property
@@ -167,7 +160,7 @@ def resolve_rig(
         rig = load_rig(DEFAULT_RIG if cameras is None else cameras)
     else:
         rig = _checked([c if isinstance(c, CameraSpec) else CameraSpec(**c) for c in cameras], "cameras")
-    lo, hi = IMAGE_LIMITS
+    lo, hi = IMAGE_SIZE_RANGE
     if any(side is not None and not lo <= side <= hi for side in (height, width)):
         raise ValueError(f"image size must be within {lo}..{hi} pixels, got {height}x{width}")
     if hfov_deg is not None and not HFOV_LIMITS[0] <= hfov_deg <= HFOV_LIMITS[1]:

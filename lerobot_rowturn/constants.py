@@ -7,6 +7,8 @@ VIEW_ORDER = ("left", "front", "right")
 """The cameras side by side as a person looks through them (`env.render`, the teleop window, docs)."""
 IMAGE_SIZE = (96, 128)
 """Default camera image (height, width) in pixels, in the env, the stages and the LeRobot config."""
+IMAGE_SIZE_RANGE = (16, 1024)
+"""The smallest and largest camera image height or width (pixels) the env renders."""
 CAMERA_HFOV_DEG = 90.0
 """Default horizontal field of view (degrees) of a camera (63 in the paper's simulator)."""
 DIRECTIONS = ("left", "right")

@@ -13,15 +13,17 @@ import shlex
 from pathlib import Path
 from typing import Any
 
+from lerobot_rowturn.cli import options
 from lerobot_rowturn.constants import STATE_FEATURES
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
 from lerobot_rowturn.data.ray_tasks import add_ray_argument
+from lerobot_rowturn.data.schema import STORAGES
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("raw_dirs", nargs="+", metavar="RAW_DIR", type=Path, help="folders of raw episodes")
-    parser.add_argument("--repo-id", required=True, help="dataset repo id, ORG/NAME")
+    parser.add_argument("--repo-id", required=True, type=options.repo_id, help="dataset repo id, ORG/NAME")
     parser.add_argument("--root", required=True, type=Path, help="where the dataset is written")
     parser.add_argument("--only-success", action="store_true", help="keep successful episodes only")
     parser.add_argument(
@@ -42,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--cameras",
+        type=_cameras,
         default="all",
         help="comma-separated cameras whose videos to write, all (those the raw episodes recorded) or none"
         " (a state-only dataset)",
@@ -50,6 +53,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-extras",
         action="store_true",
         help="leave out the info.* analysis labels (pose, phase, contacts...): a leaner training dataset",
+    )
+    parser.add_argument(
+        "--storage",
+        choices=STORAGES,
+        default="video",
+        help="how a new dataset keeps camera frames: MP4 videos, or PNG images in its parquet files "
+        "(larger, but decoded once: much cheaper per training sample on a CPU)",
     )
     parser.add_argument(
         "--vcodec", choices=VCODECS, help="video codec (default: h264, or the dataset's own with --append)"
@@ -82,12 +92,26 @@ def _command_line(args: argparse.Namespace) -> str:
     ]
     parts += [
         f"--{k.replace('_', '-')}={getattr(args, k)}"
-        for k in ("sources", "state", "environment_state", "cameras", "vcodec", "crf", "ray")
+        for k in ("sources", "state", "environment_state", "storage", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
+    parts.append(f"--cameras={','.join(args.cameras) or 'none'}")
     flags = ("only_success", "no_extras", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
     return shlex.join(parts)
+
+
+def _cameras(text: str) -> list[str] | None:
+    """``--cameras``: camera names, ``all`` (None: those the raw episodes recorded) or ``none`` for none
+    (an empty list is refused: it would silently mean a state-only dataset)."""
+    if text in ("all", "none"):
+        return None if text == "all" else []
+    if not (cameras := [c.strip() for c in text.split(",") if c.strip()]):
+        raise argparse.ArgumentTypeError(
+            f"names no camera (got {text!r}): give some of the raw episodes' cameras, all, or none for a"
+            " state-only dataset"
+        )
+    return cameras
 
 
 def _entries(text: str) -> list[str]:
@@ -107,11 +131,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         state=[n.strip() for n in args.state.split(",")] if args.state else None,
         environment_state=_entries(args.environment_state) if args.environment_state else None,
         extras=not args.no_extras,
-        cameras=None
-        if args.cameras == "all"
-        else []
-        if args.cameras == "none"
-        else [c.strip() for c in args.cameras.split(",") if c.strip()],
+        storage=args.storage,
+        cameras=args.cameras,
         vcodec=args.vcodec,
         crf=args.crf,
         workers=args.workers,

@@ -6,7 +6,6 @@ import argparse
 from typing import Any
 
 from lerobot_rowturn.constants import DIRECTIONS, IMAGE_SIZE, INITIAL_CONDITIONS, RANDOM, STATE_FEATURES
-from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
 
 def int_choices(text: str) -> tuple[int, ...]:
@@ -17,6 +16,20 @@ def int_choices(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(
             f"expected an integer or a comma-separated list, got {text!r}"
         ) from e
+
+
+def repo_id(text: str) -> str:
+    """A Hub repository id, ``ORG/NAME`` (the Hub's rules for each part), for ``--repo-id``."""
+    from huggingface_hub.errors import HFValidationError
+    from huggingface_hub.utils import validate_repo_id
+
+    try:
+        validate_repo_id(text)
+    except HFValidationError as e:
+        raise argparse.ArgumentTypeError(f"must be ORG/NAME, got {text!r}: {e}") from None
+    if text.count("/") != 1:
+        raise argparse.ArgumentTypeError(f"must be ORG/NAME, got {text!r}")
+    return text
 
 
 def names(text: str) -> tuple[str, ...]:
@@ -98,6 +111,8 @@ def add_state_features_argument(parser: argparse.ArgumentParser) -> None:
 
 def add_expert_arguments(parser: argparse.ArgumentParser) -> None:
     """``--expert`` and the experts' settings (`registry.ExpertOptions`, whose defaults they take)."""
+    from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions  # here: convert loads no simulator
+
     defaults = ExpertOptions()
     parser.add_argument("--expert", choices=sorted(EXPERTS), default="mpc", help="demonstration source")
     parser.add_argument(

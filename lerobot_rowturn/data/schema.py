@@ -10,6 +10,8 @@ from lerobot_rowturn.constants import CAMERAS, SEGMENTS
 from lerobot_rowturn.data.episodes import PAPER_STATE_NAMES
 
 SIDECAR = "meta/rowturn_episodes.jsonl"
+CARD = "README.md"
+"""The dataset card (`data.cards`), at the dataset's root as on the Hub."""
 ROBOT_TYPE = "skid_steer"
 VIDEO_NAMES = ["height", "width", "channels"]
 VW = ["v", "omega"]
@@ -48,19 +50,27 @@ MAIN_FEATURES = {
 }
 
 
+STORAGES = ("video", "image")
+"""How a dataset stores camera frames: MP4 videos (small; decoded per training sample) or PNG images in
+its parquet files (larger; decoded in well under a millisecond, the CPU training choice)."""
+
+
 def features_for(
     image_shape: Sequence[int],
     state: Sequence[str] = PAPER_STATE_NAMES,
     environment_state: Sequence[str] = (),
     cameras: Sequence[str] = CAMERAS,
     extras: bool = True,
+    storage: str = "video",
 ) -> dict[str, dict[str, Any]]:
     """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), in that order,
-    a state named ``state``, if any an environment state named ``environment_state``, and with
-    ``extras`` the `EXTRAS`."""
+    stored as ``storage`` (`STORAGES`), a state named ``state``, if any an environment state named
+    ``environment_state``, and with ``extras`` the `EXTRAS`."""
+    if storage not in STORAGES:
+        raise ValueError(f"unknown image storage {storage!r}; choose one of {list(STORAGES)}")
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
-        f"observation.images.{cam}": {"dtype": "video", "shape": shape, "names": VIDEO_NAMES}
+        f"observation.images.{cam}": {"dtype": storage, "shape": shape, "names": VIDEO_NAMES}
         for cam in cameras
     }
     feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
@@ -77,6 +87,12 @@ def features_for(
 
 
 def dataset_cameras(features: dict[str, Any]) -> list[str]:
-    """The cameras whose videos a dataset with these ``features`` holds, in their order."""
+    """The cameras whose frames a dataset with these ``features`` holds, in their order."""
     prefix = "observation.images."
     return [key.removeprefix(prefix) for key in features if key.startswith(prefix)]
+
+
+def dataset_storage(features: dict[str, Any]) -> str:
+    """How a dataset with these ``features`` stores its camera frames (`STORAGES`; video if it has none)."""
+    cameras = dataset_cameras(features)
+    return features[f"observation.images.{cameras[0]}"]["dtype"] if cameras else "video"

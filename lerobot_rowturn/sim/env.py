@@ -165,8 +165,8 @@ class CornRowTurnEnv(gym.Env):
         self.cameras: Rig = resolve_rig(
             cameras, height=image_height, width=image_width, hfov_deg=camera_hfov_deg
         )
-        if init_noise_scale < 0:
-            raise ValueError(f"init_noise_scale must be >= 0, got {init_noise_scale}")
+        if not 0 <= init_noise_scale < np.inf:  # NaN fails both
+            raise ValueError(f"init_noise_scale must be a finite number >= 0, got {init_noise_scale}")
         self.render_mode = render_mode
         self.init_noise_scale = float(init_noise_scale)
         self.control_dt = 1.0 / control_hz
