@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.constants import CAMERAS
 from lerobot_rowturn.data.episodes import EpisodeError, crash_stats, read_episode, remove_stale_temporaries
 from lerobot_rowturn.data.processes import worker_pool
 from lerobot_rowturn.data.ray_tasks import add_ray_argument, run_ray_tasks
@@ -138,7 +137,7 @@ def _stored_outcome(path: Path, seed: int) -> dict[str, Any] | None:
         meta = episode.meta
         if meta.get("seed") != seed:
             raise EpisodeError(path, "meta.json", f"has seed {meta.get('seed')}, expected {seed}")
-        for camera in CAMERAS:
+        for camera in episode.cameras:
             episode.frames(camera)
     except EpisodeError as e:
         aside = path.with_name(f".damaged-{path.name}")

@@ -95,7 +95,8 @@ def _command_line(args: argparse.Namespace) -> str:
         for k in ("sources", "state", "environment_state", "storage", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
-    parts.append(f"--cameras={','.join(args.cameras) or 'none'}")
+    cameras = "all" if args.cameras is None else ",".join(args.cameras) or "none"
+    parts.append(f"--cameras={cameras}")
     flags = ("only_success", "no_extras", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
     return shlex.join(parts)

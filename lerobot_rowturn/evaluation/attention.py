@@ -63,7 +63,7 @@ def mpc_frames(env_settings: dict[str, Any], seed: int) -> list[tuple[str, dict[
 
     kwargs = {
         k: env_settings[k]
-        for k in ("image_height", "image_width", "camera_hfov_deg", "preset")
+        for k in ("cameras", "image_height", "image_width", "camera_hfov_deg", "preset")
         if env_settings.get(k) is not None
     }
     env = gym.make(
