@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.constants import CAMERAS, STATE_FEATURES
+from lerobot_rowturn.constants import STATE_FEATURES
 from lerobot_rowturn.data.convert import DEFAULT_CRF, VCODECS, convert
 from lerobot_rowturn.data.episodes import SOURCES
 from lerobot_rowturn.data.ray_tasks import add_ray_argument
@@ -45,8 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--cameras",
         type=_cameras,
-        default=",".join(CAMERAS),
-        help="comma-separated cameras whose videos to write, or none (a state-only dataset)",
+        default="all",
+        help="comma-separated cameras whose videos to write, all (those the raw episodes recorded) or none"
+        " (a state-only dataset)",
     )
     parser.add_argument(
         "--no-extras",
@@ -94,21 +95,22 @@ def _command_line(args: argparse.Namespace) -> str:
         for k in ("sources", "state", "environment_state", "storage", "vcodec", "crf", "ray")
         if getattr(args, k) is not None
     ]
-    parts.append(f"--cameras={','.join(args.cameras) or 'none'}")
+    cameras = "all" if args.cameras is None else ",".join(args.cameras) or "none"
+    parts.append(f"--cameras={cameras}")
     flags = ("only_success", "no_extras", "overwrite", "append", "skip_bad", "push", "private")
     parts += [f"--{f.replace('_', '-')}" for f in flags if getattr(args, f)]
     return shlex.join(parts)
 
 
-def _cameras(text: str) -> list[str]:
-    """``--cameras``: camera names, or ``none`` for none (an empty list is refused: it would silently mean
-    a state-only dataset)."""
-    if text == "none":
-        return []
+def _cameras(text: str) -> list[str] | None:
+    """``--cameras``: camera names, ``all`` (None: those the raw episodes recorded) or ``none`` for none
+    (an empty list is refused: it would silently mean a state-only dataset)."""
+    if text in ("all", "none"):
+        return None if text == "all" else []
     if not (cameras := [c.strip() for c in text.split(",") if c.strip()]):
         raise argparse.ArgumentTypeError(
-            f"names no camera (got {text!r}): give some of {','.join(CAMERAS)},"
-            " or none for a state-only dataset"
+            f"names no camera (got {text!r}): give some of the raw episodes' cameras, all, or none for a"
+            " state-only dataset"
         )
     return cameras
 

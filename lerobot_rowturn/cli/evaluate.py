@@ -100,6 +100,9 @@ def _env_config(args: argparse.Namespace, metrics_path: Path | None) -> Any:
         **options.task_settings(args),
         image_height=height if args.image_height is None else args.image_height,
         image_width=width if args.image_width is None else args.image_width,
+        # The camera rig the policy was trained with: its cameras and, if it set one, their field of view.
+        cameras=trained.get("cameras"),
+        camera_hfov_deg=trained.get("camera_hfov_deg"),
         metrics_path=None if metrics_path is None else str(metrics_path),
     )
 
@@ -157,6 +160,7 @@ def run_policy(args: argparse.Namespace, out: Path) -> list[dict[str, Any]]:
         "state_features": "[" + ",".join(cfg.state_features) + "]",
         "environment_state_features": "[" + ",".join(cfg.environment_state_features) + "]",
         "metrics_path": cfg.metrics_path,
+        **{k: getattr(cfg, k) for k in ("cameras", "camera_hfov_deg") if getattr(cfg, k) is not None},
     }
     command = [
         sys.executable,

@@ -37,6 +37,7 @@ from lerobot_rowturn.data.episodes import (
     SOURCES,
     Episode,
     EpisodeError,
+    first_cameras,
     list_episodes,
     read_episode,
     state_names,
@@ -136,6 +137,7 @@ def _row(
         "field": m.get("field"),
         "control_hz": m.get("control_hz"),
         "camera_hfov_deg": m.get("camera_hfov_deg"),
+        "camera_rig": m.get("camera_rig"),
         "robot": m.get("robot"),
         "image_shape": m["image_shape"],
         "outcome": m["outcome"],
@@ -572,7 +574,7 @@ def convert(
     sources: Sequence[str] | None = None,
     state: Sequence[str] | None = None,
     environment_state: Sequence[str] | None = None,
-    cameras: Sequence[str] = CAMERAS,
+    cameras: Sequence[str] | None = None,
     extras: bool = True,
     storage: str = "video",
     vcodec: str | None = None,
@@ -597,10 +599,11 @@ def convert(
     (``["v", "omega"]``, the paper's). ``environment_state`` names recorded state entries to write as
     ``observation.environment_state`` instead (e.g. the lidar's, for a policy without images; LeRobot's
     diffusion policy conditions on it beside ``observation.state``). ``cameras`` are those whose videos
-    the dataset holds (none: a state-only dataset, which trains without decoding video). Without
-    ``extras`` the dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with
-    every column). ``storage`` is how a new dataset keeps camera frames (`schema.STORAGES`: ``video``, or
-    ``image`` to decode once here rather than per training sample); an append keeps the dataset's own.
+    the dataset holds (None: those the raw episodes recorded; none: a state-only dataset, which trains
+    without decoding video); an episode without one of them is a bad episode. Without ``extras`` the
+    dataset leaves out the ``info.*`` analysis labels (LeRobot's frame lookup slows with every column).
+    ``storage`` is how a new dataset keeps camera frames (`schema.STORAGES`: ``video``, or ``image`` to
+    decode once here rather than per training sample); an append keeps the dataset's own.
     ``workers > 1`` writes shards in forkserver processes (which exit with this one, even
     when it is killed) and merges them with LeRobot's ``aggregate_datasets`` (a calling script needs the
     ``if __name__ == "__main__":`` guard). With ``ray`` (an address, or `ray_tasks.LOCAL` for a local Ray
@@ -616,8 +619,7 @@ def convert(
     """
     apart = tuple(environment_state or ())
     _check_options(crash_segments, sources, state, apart, workers)
-    if unknown := [c for c in cameras if c not in CAMERAS]:
-        raise ValueError(f"unknown camera(s) {unknown}; cameras are {list(CAMERAS)}")
+    cameras = first_cameras(raw_dirs) if cameras is None else cameras
     if storage not in STORAGES:
         raise ValueError(f"unknown image storage {storage!r}; choose one of {list(STORAGES)}")
     root = Path(root).resolve()  # a link to a dataset: replace the dataset, keep the link

@@ -63,16 +63,15 @@ def features_for(
     extras: bool = True,
     storage: str = "video",
 ) -> dict[str, dict[str, Any]]:
-    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3) stored as
-    ``storage`` (`STORAGES`), a state named ``state``, if any an environment state named
+    """The LeRobot feature spec for the ``cameras``' images of ``image_shape`` (H, W, 3), in that order,
+    stored as ``storage`` (`STORAGES`), a state named ``state``, if any an environment state named
     ``environment_state``, and with ``extras`` the `EXTRAS`."""
     if storage not in STORAGES:
         raise ValueError(f"unknown image storage {storage!r}; choose one of {list(STORAGES)}")
     shape = tuple(int(s) for s in image_shape)
     feats: dict[str, dict[str, Any]] = {
         f"observation.images.{cam}": {"dtype": storage, "shape": shape, "names": VIDEO_NAMES}
-        for cam in CAMERAS
-        if cam in cameras
+        for cam in cameras
     }
     feats["observation.state"] = {"dtype": "float32", "shape": (len(state),), "names": list(state)}
     if environment_state:
@@ -88,8 +87,9 @@ def features_for(
 
 
 def dataset_cameras(features: dict[str, Any]) -> list[str]:
-    """The cameras whose frames a dataset with these ``features`` holds, in `CAMERAS` order."""
-    return [cam for cam in CAMERAS if f"observation.images.{cam}" in features]
+    """The cameras whose frames a dataset with these ``features`` holds, in their order."""
+    prefix = "observation.images."
+    return [key.removeprefix(prefix) for key in features if key.startswith(prefix)]
 
 
 def dataset_storage(features: dict[str, Any]) -> str:
