@@ -1,7 +1,7 @@
 <!--
   The corn-field scene: physics options, sky, light and ground material, plus the robot.
   The field itself (ground heightfield, corn meshes and stalk colliders) is procedural and added by
-  lerobot_rowturn/world.py for every generated field.
+  lerobot_rowturn/sim/world.py for every generated field.
 
   Rendering is set for a CPU (llvmpipe) renderer: no shadows and no multisampling, which cost
   50-65 ms and half the frame rate respectively.

@@ -1,11 +1,13 @@
-"""Convert raw episodes into one LeRobotDataset v3.0: three camera videos, state, action, task and extras.
+"""Convert raw episodes into one LeRobotDataset v3.0: the cameras' frames, state, action, task and extras.
 
-Every dataset frame carries ``observation.images.{front,left,right}`` (video), ``observation.state`` (the
-measured ``[v, omega]``), ``action`` (the source's intended ``[v, omega]``), the episode's task string and
-the privileged per-frame extras of `schema.EXTRAS` under ``info.*``, which policies ignore (LeRobot only feeds
-``observation.*`` and ``action*`` keys to a policy). Per-episode metadata (source, seed, initial condition,
-outcome, the raw episode and frame range) goes to ``meta/rowturn_episodes.jsonl``, one line per dataset
-episode, and into the dataset card (``README.md``).
+Every dataset frame carries ``observation.images.<camera>`` for the cameras the raw episodes recorded (or
+those named; MP4 video, or PNG images with ``storage="image"``), ``observation.state`` (the recorded state
+entries kept), ``observation.environment_state`` where state entries are set apart for it, ``action`` (the
+source's intended ``[v, omega]``), the episode's task string and, with ``extras``, the privileged per-frame
+extras of `schema.EXTRAS` under ``info.*``, which policies ignore (LeRobot only feeds ``observation.*`` and
+``action*`` keys to a policy). Per-episode metadata (source, seed, initial condition, outcome, the raw
+episode and frame range) goes to ``meta/rowturn_episodes.jsonl``, one line per dataset episode, and into
+the dataset card (``README.md``).
 
 The dataset is built in a hidden sibling of ``root`` (named after the writer's pid, so that the next run
 removes what a killed one left) and renamed into place at the end, so a failed run leaves ``root`` as it

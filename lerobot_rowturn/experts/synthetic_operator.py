@@ -23,17 +23,8 @@ starts backing out, ``recovery`` while it backs out, frees itself and realigns, 
 robot wedged while tracking counts as an unplanned crash). Everything random comes from one generator
 seeded by the episode seed.
 
-Measured on the collector's default task mix (random direction, skip 1 or 2, random initial condition,
-crash rate 0.5, 400 steps), on seeds not used in development: seeds 7340201-7340250, 50/50 succeeded
-(95% Wilson interval 92.9-100%), 50% held a crash followed by a recovery; seeds 9100000-9100049, 50/50
-(92.9-100%), 46%; no episode ended stuck, largest one-frame omega excursion 0.72 rad/s (test bound 1.0)::
-
-    rowturn collect --expert=synthetic-teleop --episodes=50 --seed=7340201 --workers=1 \\
-        --image-height=16 --image-width=16 --out=runs/synthetic-check
-
-(``--seed=9100000`` for the second range; the summary gives ``success_rate``, ``crash_rate`` and
-``recovery_rate``). The issue's seeds 7340201-7340212 (9/12 before, 3 stuck after a crash) are 12/12.
-``tests/test_synthetic_operator.py`` checks 40 more seeds (marked slow).
+Its success, crash and recovery rates on held-out seeds are in ``benchmarks/README.md``;
+``tests/test_synthetic_operator.py`` checks 40 seeds (marked slow).
 """
 
 from __future__ import annotations
