@@ -15,6 +15,7 @@ BENCHMARKS: dict[str, list[str]] = {  # module -> its argv
     "bench_import": [],
     "bench_eval": [],
     "bench_train": [],
+    "bench_train_step": [],
 }
 
 
