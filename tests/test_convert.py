@@ -561,9 +561,9 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     deadline = time.monotonic() + 30  # generous: on a loaded 2-core machine an exit waits its turn
-    while (alive := [p for p in helpers if alive(p)]) and time.monotonic() < deadline:
+    while (living := [p for p in helpers if alive(p)]) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not alive, f"still running after the converter was killed: {_cmdlines(alive)}"
+    assert not living, f"still running after the converter was killed: {_cmdlines(living)}"
     assert not root.exists() and list(tmp_path.glob(".ds.tmp-*"))
 
     out = convert([src], "local/x", root, progress=False)
