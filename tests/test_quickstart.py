@@ -64,7 +64,7 @@ def test_eval_says_random_for_drawn_per_episode_and_takes_both_as_an_alias(tmp_p
     ]
     args = build_parser().parse_args(argv)
     assert args.direction == args.initial_condition == "random"
-    cfg = _env_config(args, 48, 64, None, ["velocity"])
+    cfg = _env_config(args, None)
     assert cfg.direction == cfg.initial_condition == "random"
     assert cfg.gym_kwargs["direction"] == ["left", "right"]
     assert cfg.gym_kwargs["initial_condition"] == ["in_row", "row_end"]
