@@ -360,7 +360,7 @@ def test_plots_demos_beside_rollouts(tmp_path):
 
 @pytest.mark.slow
 def test_attention_draws_the_policys_keypoints_and_saliency(checkpoint, tmp_path):
-    from lerobot_rowturn.evaluation.attention import MOMENTS, look
+    from lerobot_rowturn.evaluation.attention import MOMENTS, TURNING, first_turn, look, turn_profile
 
     model, _ = checkpoint
     looks = look(model, seed=3)
@@ -374,7 +374,16 @@ def test_attention_draws_the_policys_keypoints_and_saliency(checkpoint, tmp_path
         assert max(float(s.max()) for s in view.saliency.values()) == pytest.approx(1.0)
         assert sum(view.saliency_share().values()) == pytest.approx(1.0, abs=0.01)
         assert np.isfinite(view.omega)
+    (profile,) = turn_profile(model, [3])
+    distance = profile["to_row_end"]
+    assert distance[0] > 3 and distance[-1] <= 0 and (np.diff(distance) < 0.1).all()  # down the start row
+    assert len(profile["mpc"]) == len(profile["policy"]) == len(distance)
+    assert 0 <= first_turn(profile, "mpc") < 1.5  # the MPC turns at the row end
+    late = {**profile, "policy": np.where(distance < 0.3, 2 * TURNING, 0.0)}
+    assert first_turn(late, "policy") == pytest.approx(distance[distance < 0.3][0])
+    assert np.isnan(first_turn({**profile, "policy": np.zeros_like(distance)}, "policy"))
     out = tmp_path / "attention.png"
-    assert main(["attention", "--policy.path", str(model), "--seed", "3", "--out", str(out)]) == 0
-    assert out.stat().st_size > 10_000
+    argv = ["attention", "--policy.path", str(model), "--seed", "3", "--profile-episodes", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000 and (tmp_path / "attention_profile.png").stat().st_size > 10_000
     assert main(["attention", "--policy.path", str(model), "--out", str(tmp_path / "a.jpg")]) == 2

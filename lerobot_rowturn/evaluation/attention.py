@@ -1,12 +1,13 @@
 """What a trained diffusion policy looks at: its spatial-softmax keypoints and the saliency of its yaw-rate
 command on each camera image, at the start of the row and at the row end.
 
-The privileged MPC drives one ``in_row`` episode (so that the robot reaches the row end whatever the
-policy would do); at its first frame and at the first frame past the row end the policy's own vision
-encoder is run on the images. Its keypoints are the expected positions (soft argmax) of each keypoint
-channel over the ResNet's last feature map, drawn in image pixels; the saliency is the magnitude of the
-gradient of the policy's first yaw-rate command (one denoising run from fixed noise) with respect to the
-pixels.
+The privileged MPC drives ``in_row`` episodes (so that the robot reaches the row end whatever the
+policy would do); at the first frame and at the first frame past the row end the policy's own vision
+encoder is run on the images, and along the whole drive its first yaw-rate command is set beside the
+MPC's (`turn_profile`: where it rises early, the policy would turn before the row end). Its keypoints
+are the expected positions (soft argmax) of each keypoint channel over the ResNet's last feature map,
+drawn in image pixels; the saliency is the magnitude of the gradient of the policy's first yaw-rate
+command (one denoising run from fixed noise) with respect to the pixels.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import numpy as np
 from lerobot_rowturn.constants import VIEW_ORDER
 
 MOMENTS = ("start of the row", "row end")
+TURNING = 0.5
+"""A yaw-rate command (rad/s) above this is a left turn (the row-following MPC stays well below it)."""
 
 
 @dataclass(frozen=True)
@@ -54,8 +57,20 @@ def _train_env(policy_path: Path) -> dict[str, Any]:
         raise ValueError(f"{config} is not valid JSON: {e}") from None
 
 
-def mpc_frames(env_settings: dict[str, Any], seed: int) -> list[tuple[str, dict[str, Any]]]:
-    """The observations at the start of an ``in_row`` episode driven by the MPC and at its row end."""
+@dataclass(frozen=True)
+class Frame:
+    """One step of the MPC's drive down the start row."""
+
+    obs: dict[str, Any]
+    mpc_omega: float
+    """The MPC's yaw-rate command at this observation (rad/s)."""
+    to_row_end: float
+    """Distance (m) from the robot to the end of its start lane (negative past it)."""
+
+
+def mpc_approach(env_settings: dict[str, Any], seed: int) -> list[Frame]:
+    """Every observation of an ``in_row`` episode driven by the MPC, from its start to the first frame
+    past the row end (turn left, skip one row)."""
     import gymnasium as gym
 
     from lerobot_rowturn import ENV_ID
@@ -75,89 +90,161 @@ def mpc_frames(env_settings: dict[str, Any], seed: int) -> list[tuple[str, dict[
         state_features=tuple(env_settings.get("state_features") or ("velocity",)),
         **kwargs,
     )
+    frames: list[Frame] = []
     try:
         obs, info = env.reset(seed=seed)
-        frames = [(MOMENTS[0], obs)]
+        base = env.unwrapped
+        end_x = base.world.field.lane_end_x(base.task.start_lane)
         controller = MPCController()
-        controller.reset(env.unwrapped)
+        controller.reset(base)
         for _ in range(env.spec.max_episode_steps or 300):
             decision = controller.act(obs, info)
             if decision is None:
                 break
-            obs, _, terminated, truncated, info = env.step(decision.action)
+            frames.append(Frame(obs, float(decision.action[1]), end_x - float(info["pose"][0])))
             if info["phase"] != "start_row":
-                frames.append((MOMENTS[1], obs))
                 break
+            obs, _, terminated, truncated, info = env.step(decision.action)
             if terminated or truncated:
                 break
     finally:
         env.close()
-    if len(frames) < 2:
+    if not frames or frames[-1].to_row_end > 0:
         raise RuntimeError(f"the MPC did not reach the row end on seed {seed}; try another --seed")
     return frames
 
 
+class _PolicyView:
+    """A checkpoint's first yaw-rate command on one observation, and what its vision encoder did."""
+
+    def __init__(self, policy_path: Path, device: str) -> None:
+        import torch
+        from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy, SpatialSoftmax
+        from lerobot.policies.factory import make_pre_post_processors
+        from lerobot.utils.constants import OBS_IMAGES
+
+        self.policy = DiffusionPolicy.from_pretrained(str(policy_path))
+        self.policy.to(device).eval()
+        self.config, self.device = self.policy.config, device
+        self.cameras = [key.removeprefix(f"{OBS_IMAGES}.") for key in self.config.image_features]
+        if not self.cameras:
+            raise ValueError(f"{policy_path} takes no camera images: nothing to look at")
+        self.pre, self.post = make_pre_post_processors(self.config, pretrained_path=str(policy_path))
+        self.captured: list[tuple[torch.Tensor, tuple[int, int]]] = []
+        pools = [m for m in self.policy.diffusion.modules() if isinstance(m, SpatialSoftmax)]
+        for pool in pools:
+            pool.register_forward_hook(
+                lambda m, i, o: self.captured.append((o.detach(), tuple(i[0].shape[-2:])))
+            )
+
+    def command(self, obs: dict[str, Any], saliency: bool = False) -> tuple[float, Any]:
+        """The first yaw-rate command (one denoising run from fixed noise) and, with ``saliency``, the
+        images tensor (1, steps, cameras, C, H, W) whose ``.grad`` holds its gradient."""
+        import torch
+        from lerobot.envs.utils import preprocess_observation
+        from lerobot.utils.constants import OBS_IMAGES, OBS_STATE
+
+        config = self.config
+        batched = {
+            "pixels": {cam: image[None] for cam, image in obs["pixels"].items()},
+            **{k: v[None] for k, v in obs.items() if k != "pixels"},
+        }
+        batch = self.pre({**preprocess_observation(batched), "task": [""]})
+        images = torch.stack([batch[key] for key in config.image_features], dim=-4)  # (1, n, C, H, W)
+        images = images.unsqueeze(1).repeat(1, config.n_obs_steps, 1, 1, 1, 1).requires_grad_(saliency)
+        state = batch[OBS_STATE].unsqueeze(1).repeat(1, config.n_obs_steps, 1)
+        self.captured.clear()
+        generator = torch.Generator(device=self.device).manual_seed(0)
+        noise = torch.randn(
+            (1, config.horizon, config.action_feature.shape[0]), generator=generator, device=self.device
+        )
+        with torch.set_grad_enabled(saliency):
+            actions = self.policy.diffusion.generate_actions(
+                {OBS_STATE: state, OBS_IMAGES: images}, noise=noise
+            )
+        if saliency:
+            actions[0, 0, 1].backward()
+        return float(self.post(actions[:, 0].detach())[0, 1]), images
+
+
 def look(policy_path: Path, seed: int, device: str = "cpu") -> list[Look]:
     """The checkpoint's keypoints and saliency at the start of the row and at the row end."""
-    import torch
-    from lerobot.envs.utils import preprocess_observation
-    from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy, SpatialSoftmax
-    from lerobot.policies.factory import make_pre_post_processors
-    from lerobot.utils.constants import OBS_IMAGES, OBS_STATE
-
-    policy = DiffusionPolicy.from_pretrained(str(policy_path))
-    policy.to(device).eval()
-    config = policy.config
-    cameras = [key.removeprefix(f"{OBS_IMAGES}.") for key in config.image_features]
-    if not cameras:
-        raise ValueError(f"{policy_path} takes no camera images: nothing to look at")
-    pre, post = make_pre_post_processors(config, pretrained_path=str(policy_path))
-    pools = [m for m in policy.diffusion.modules() if isinstance(m, SpatialSoftmax)]
-    captured: list[tuple[torch.Tensor, tuple[int, int]]] = []
-    hooks = [
-        pool.register_forward_hook(lambda m, i, o: captured.append((o.detach(), tuple(i[0].shape[-2:]))))
-        for pool in pools
-    ]
+    view = _PolicyView(policy_path, device)
+    frames = mpc_approach(_train_env(policy_path), seed)
     looks = []
-    try:
-        for moment, obs in mpc_frames(_train_env(policy_path), seed):
-            batched = {
-                "pixels": {cam: image[None] for cam, image in obs["pixels"].items()},
-                **{k: v[None] for k, v in obs.items() if k != "pixels"},
-            }
-            batch = pre({**preprocess_observation(batched), "task": [""]})
-            images = torch.stack([batch[key] for key in config.image_features], dim=-4)  # (1, n, C, H, W)
-            images = images.unsqueeze(1).repeat(1, config.n_obs_steps, 1, 1, 1, 1).requires_grad_(True)
-            state = batch[OBS_STATE].unsqueeze(1).repeat(1, config.n_obs_steps, 1)
-            captured.clear()
-            generator = torch.Generator(device=device).manual_seed(0)
-            noise = torch.randn(
-                (1, config.horizon, config.action_feature.shape[0]), generator=generator, device=device
+    for moment, frame in zip(MOMENTS, (frames[0], frames[-1]), strict=True):
+        omega, images = view.command(frame.obs, saliency=True)
+        grad = images.grad[0].abs().sum(dim=(0, 2)).cpu().numpy()  # (n_cameras, H, W)
+        grad = grad / max(float(grad.max()), 1e-12)
+        keypoints, (fh, fw) = view.captured[0]
+        keypoints = keypoints.reshape(view.config.n_obs_steps, len(view.cameras), -1, 2)[-1].cpu().numpy()
+        height, width = images.shape[-2:]
+        # SpatialSoftmax places its grid at the feature cells' centres, from -1 to 1.
+        px = ((keypoints[..., 0] + 1) / 2 * (fw - 1) + 0.5) / fw * width
+        py = ((keypoints[..., 1] + 1) / 2 * (fh - 1) + 0.5) / fh * height
+        looks.append(
+            Look(
+                moment=moment,
+                images={cam: frame.obs["pixels"][cam] for cam in view.cameras},
+                keypoints={cam: np.stack([px[i], py[i]], axis=-1) for i, cam in enumerate(view.cameras)},
+                saliency={cam: grad[i] for i, cam in enumerate(view.cameras)},
+                omega=omega,
             )
-            actions = policy.diffusion.generate_actions({OBS_STATE: state, OBS_IMAGES: images}, noise=noise)
-            actions[0, 0, 1].backward()
-            omega = float(post(actions[:, 0].detach())[0, 1])
-            grad = images.grad[0].abs().sum(dim=(0, 2)).cpu().numpy()  # (n_cameras, H, W)
-            grad = grad / max(float(grad.max()), 1e-12)
-            keypoints, (fh, fw) = captured[0][0], captured[0][1]
-            keypoints = keypoints.reshape(config.n_obs_steps, len(cameras), -1, 2)[-1].cpu().numpy()
-            height, width = images.shape[-2:]
-            # SpatialSoftmax places its grid at the feature cells' centres, from -1 to 1.
-            px = ((keypoints[..., 0] + 1) / 2 * (fw - 1) + 0.5) / fw * width
-            py = ((keypoints[..., 1] + 1) / 2 * (fh - 1) + 0.5) / fh * height
-            looks.append(
-                Look(
-                    moment=moment,
-                    images={cam: obs["pixels"][cam] for cam in cameras},
-                    keypoints={cam: np.stack([px[i], py[i]], axis=-1) for i, cam in enumerate(cameras)},
-                    saliency={cam: grad[i] for i, cam in enumerate(cameras)},
-                    omega=omega,
-                )
-            )
-    finally:
-        for hook in hooks:
-            hook.remove()
+        )
     return looks
+
+
+def turn_profile(policy_path: Path, seeds: list[int], device: str = "cpu") -> list[dict[str, np.ndarray]]:
+    """Per seed, along the MPC's drive down the start row: the distance to the row end (m), the MPC's
+    yaw-rate command and the policy's first yaw-rate command on the same observation (rad/s). Where the
+    policy's command rises before the MPC's, it would turn early."""
+    view = _PolicyView(policy_path, device)
+    env_settings = _train_env(policy_path)
+    out = []
+    for seed in seeds:
+        frames = mpc_approach(env_settings, seed)
+        out.append(
+            {
+                "seed": np.array(seed),
+                "to_row_end": np.array([f.to_row_end for f in frames]),
+                "mpc": np.array([f.mpc_omega for f in frames]),
+                "policy": np.array([view.command(f.obs)[0] for f in frames]),
+            }
+        )
+    return out
+
+
+def first_turn(profile: dict[str, np.ndarray], who: str) -> float:
+    """Distance to the row end (m) at which ``who``'s (``mpc``, ``policy``) yaw-rate command last rises
+    above `TURNING` and stays there to the row end: where its turn begins (NaN if it has not begun)."""
+    above = profile[who] > TURNING
+    if not above[-1]:
+        return float("nan")
+    below = np.flatnonzero(~above)
+    return float(profile["to_row_end"][below[-1] + 1 if len(below) else 0])
+
+
+def profile_figure(profiles: list[dict[str, np.ndarray]], path: Path, title: str = "") -> Path:
+    """The policy's and the MPC's yaw-rate commands against the distance to the row end."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for i, p in enumerate(profiles):
+        ax.plot(p["to_row_end"], p["mpc"], color="0.4", lw=1, label="MPC" if i == 0 else None)
+        ax.plot(p["to_row_end"], p["policy"], color=f"C{i % 10}", lw=1.2, alpha=0.8)
+    ax.invert_xaxis()
+    ax.axvline(0, color="g", ls=":", lw=1)
+    ax.set(xlabel="distance to the row end (m)", ylabel="yaw-rate command (rad/s)")
+    ax.set_title(title or "policy (colours, open loop on the MPC's frames) vs the MPC (grey)", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def attention_figure(looks: list[Look], path: Path, title: str = "") -> Path:
