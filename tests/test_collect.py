@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from process_tree import descendants
 
 from lerobot_rowturn.cli import collect, main
 from lerobot_rowturn.data.episodes import list_episodes, read_episode
@@ -289,23 +290,6 @@ def test_killed_collection_leaves_whole_episodes_and_resumes(tmp_path):
     assert len(list_episodes(out)) == 4
 
 
-def _descendants(pid: int) -> set[int]:
-    """The processes below ``pid`` now."""
-    children: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError):
-            continue
-        children.setdefault(ppid, []).append(int(stat.parent.name))
-    found, todo = set(), [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            found.add(child)
-            todo.append(child)
-    return found
-
-
 @pytest.mark.slow
 def test_workers_exit_when_the_collector_is_killed_and_a_resume_succeeds_at_once(tmp_path):
     """SIGKILL of the parent alone: its forkserver, resource tracker and workers follow it within 10 s."""
@@ -322,7 +306,7 @@ def test_workers_exit_when_the_collector_is_killed_and_a_resume_succeeds_at_once
     try:
         deadline = time.time() + 240
         # At work: an episode written, and the forkserver and both workers up.
-        while not (list(out.glob("mpc-*")) and len(helpers := _descendants(proc.pid)) >= 3):
+        while not (list(out.glob("mpc-*")) and len(helpers := descendants(proc.pid)) >= 3):
             assert proc.poll() is None and time.time() < deadline
             time.sleep(0.05)
     finally:

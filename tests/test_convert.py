@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from process_tree import descendants
 
 from lerobot_rowturn.cli import convert as convert_stage
 from lerobot_rowturn.constants import CAMERAS
@@ -506,23 +507,6 @@ def _cmdlines(pids: list[int]) -> dict[int, str]:
     return out
 
 
-def _descendants(pid: int) -> set[int]:
-    """The processes below ``pid`` now."""
-    children: dict[int, list[int]] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError):
-            continue
-        children.setdefault(ppid, []).append(int(stat.parent.name))
-    found, todo = set(), [pid]
-    while todo:
-        for child in children.get(todo.pop(), []):
-            found.add(child)
-            todo.append(child)
-    return found
-
-
 @pytest.mark.slow
 def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
     raw: dict[str, Path], tmp_path: Path
@@ -552,10 +536,10 @@ def test_killed_parallel_conversion_leaves_no_processes_and_next_run_cleans_up(
         # tracker, the two workers; the second worker may start a moment after the first writes).
         while not (
             list(tmp_path.glob(".ds.tmp-*/shard-*/meta/info.json"))
-            and len(helpers := _descendants(proc.pid)) >= 4
+            and len(helpers := descendants(proc.pid)) >= 4
         ):
             assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()[-3000:]
-            assert time.monotonic() < deadline, _cmdlines(sorted(_descendants(proc.pid)))
+            assert time.monotonic() < deadline, _cmdlines(sorted(descendants(proc.pid)))
             time.sleep(0.02)
     finally:
         proc.send_signal(signal.SIGKILL)

@@ -1,0 +1,20 @@
+"""Test helper: the process tree below a process, read from /proc (the killed-parent tests)."""
+
+from pathlib import Path
+
+
+def descendants(pid: int) -> set[int]:
+    """The processes below ``pid`` now."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(stat.parent.name))
+    found, todo = set(), [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.add(child)
+            todo.append(child)
+    return found
