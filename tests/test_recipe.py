@@ -7,7 +7,7 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS
+from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS, task_code
 from lerobot_rowturn.plugin.config import policy_config_path
 from lerobot_rowturn.sim.env import state_names
 
@@ -29,8 +29,11 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
         *("--workers", "1"),
     ]
     summary = _recipe(argv)
-    assert summary["steps"] == 3 and summary["episodes"] == 1
+    tasks = RECIPES[recipe].tasks
+    codes = [task_code(*task) for task in tasks]
+    assert summary["steps"] == 3 and summary["episodes"] == len(tasks)  # one episode per task
     assert summary["success_by_initial_condition"].keys() <= {"in_row", "row_end"}
+    assert list(summary["success_by_task"]) == list(summary["mpc_success_by_task"]) == codes
     train_config = json.loads(
         (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
@@ -56,6 +59,7 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     for source in ("mpc", "dart", "starts"):
         raw = [json.loads(p.read_text()) for p in (out / "raw" / source).glob("*/meta.json")]
         assert raw and all(r["state_names"] == state_names(sensed) for r in raw)
+        assert all((r["task"]["direction"], r["task"]["rows_to_skip"]) in tasks for r in raw)
         if "image_height" in env:
             assert all(r["image_shape"][:2] == [env["image_height"], env["image_width"]] for r in raw)
     clip = json.loads(next((out / "raw/starts").glob("*/meta.json")).read_text())
@@ -63,11 +67,20 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     curve = json.loads((out / "learning_curve.json").read_text())
     assert [c["step"] for c in curve] == [2, 3]  # every second checkpoint, and the last
     assert not (out / "eval/000001").exists()
-    for step in (2, 3):  # each checkpoint ran on the same held-out seed through lerobot-eval
-        records = [json.loads(line) for line in (out / f"eval/{step:06d}/episodes.jsonl").open()]
-        assert [r["seed"] for r in records] == [RECIPES[recipe]]
+    for step in (2, 3):  # each checkpoint ran on the same held-out seed through lerobot-eval, every task
+        for (direction, skip), code in zip(tasks, codes, strict=True):
+            folder = out / f"eval/{step:06d}" / (code if len(tasks) > 1 else "")
+            records = [json.loads(line) for line in (folder / "episodes.jsonl").open()]
+            assert [(r["seed"], r["direction"], r["rows_to_skip"]) for r in records] == [
+                (RECIPES[recipe].eval_seed, direction, skip)
+            ]
+        pooled = json.loads((out / f"eval/{step:06d}/metrics.json").read_text())
+        assert pooled["overall"]["episodes"] == len(tasks)
     report = (out / "REPORT.md").read_text()
     assert "![learning curve](learning_curve.png)" in report and "lerobot-train --config_path=" in report
+    assert (out / "eval/000003/birdseye.png").is_file()
+    if len(tasks) > 1:
+        assert all(f" {code} |" in report for code in codes)  # the learning curve's table, per task
     assert (out / "learning_curve.png").stat().st_size > 10_000
     again = _recipe(argv)  # every stage is reused
     assert again["success_rate"] == summary["success_rate"] and again["minutes"] < 0.5

@@ -1,17 +1,20 @@
 """Reproduce a CPU recipe from nothing: a stock diffusion policy that turns, and its learning curve.
 
-``--config`` picks the recipe: ``cpu-turn`` (state and 2-D lidar, no images) or ``cpu-vision`` (the three
-cameras and proprioceptive state, no lidar and nothing privileged, as the paper's policy sees).
+``--config`` picks the recipe: ``cpu-turn`` (state and 2-D lidar, no images), ``cpu-vision`` (the three
+cameras and proprioceptive state, no lidar and nothing privileged, as the paper's policy sees), both for
+one task (turn left, skip one row), or ``cpu-goal`` (state, the goal ``[turn_sign, rows_to_skip]`` and the
+realistic lidar; one policy for four tasks: left and right, skip one and two rows).
 
 Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations, MPC
-demonstrations with DART recovery noise and MPC start clips (turn left, skip one row, both initial
-conditions, with the recipe's state features and ``--lidar-clutter`` level; without cameras for a policy
-that reads no image), one LeRobotDataset (the recipe's environment state features as
+demonstrations with DART recovery noise and MPC start clips (the recipe's tasks drawn per episode, both
+initial conditions, with the recipe's state features and ``--lidar-clutter`` level; without cameras for a
+policy that reads no image), one LeRobotDataset (the recipe's environment state features as
 ``observation.environment_state``, the videos of only the cameras the policy takes, no ``info.*``
 labels), the config's policy trained by stock ``lerobot-train`` (its env at the same lidar level) with a
 checkpoint every ``--save-freq`` steps, every checkpoint and the MPC evaluated by ``rowturn eval`` on the
-same held-out seeds at that level, and ``REPORT.md`` with the learning curve (``learning_curve.png``),
-the success per initial condition and the final policy's per-phase errors.
+same held-out seeds at that level, for each task (``eval/<step>/<task>``, e.g. ``2L``: turn left, skip one
+row, where a recipe has several), and ``REPORT.md`` with the learning curve (``learning_curve.png``), the
+success per task and initial condition and the final policy's per-phase errors.
 """
 
 from __future__ import annotations
@@ -19,21 +22,64 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
 from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage, write_report
-from lerobot_rowturn.constants import CAMERAS, IMAGE_SIZE, MAX_EPISODE_STEPS, OBS_IMAGES
+from lerobot_rowturn.constants import CAMERAS, DIRECTIONS, IMAGE_SIZE, MAX_EPISODE_STEPS, OBS_IMAGES, RANDOM
 from lerobot_rowturn.envs.cameras import NO_CAMERAS
 
-RECIPES = {"cpu-turn": 5_000_000, "cpu-vision": 6_000_000}
-"""The bundled recipe configs and the first held-out evaluation seed of each: a recipe's figures come
-from seeds that chose nothing in it."""
-TASK = ["--direction", "left", "--rows-to-skip", "1"]
 TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000, "starts": 400_000}
 """First seed of each demonstration source; held-out evaluation seeds must stay clear of these ranges."""
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A bundled recipe: the held-out seeds its figures come from (seeds that chose nothing in it), the
+    tasks it trains and evaluates (every direction with every rows-to-skip) and its default number of
+    demonstrations per source (`TRAIN_SEEDS`' names)."""
+
+    eval_seed: int
+    directions: tuple[str, ...] = ("left",)
+    rows_to_skip: tuple[int, ...] = (1,)
+    episodes: dict[str, int] = field(
+        default_factory=lambda: {"mpc": 80, "dart": 40, "teleop": 0, "starts": 200}
+    )
+
+    @property
+    def tasks(self) -> list[tuple[str, int]]:
+        """``(direction, rows_to_skip)`` of every task, skip by skip."""
+        return [(d, s) for s in self.rows_to_skip for d in self.directions]
+
+    def collect_task_argv(self) -> list[str]:
+        """``rowturn collect``'s task flags: the recipe's tasks drawn per episode."""
+        direction = self.directions[0] if len(self.directions) == 1 else RANDOM
+        return ["--direction", direction, "--rows-to-skip", ",".join(map(str, self.rows_to_skip))]
+
+
+RECIPES = {
+    "cpu-turn": Recipe(5_000_000),
+    "cpu-vision": Recipe(6_000_000),
+    "cpu-goal": Recipe(
+        5_500_000,
+        directions=DIRECTIONS,
+        rows_to_skip=(1, 2),
+        episodes={"mpc": 320, "dart": 160, "teleop": 0, "starts": 400},
+    ),
+}
+"""The bundled recipes by policy config name."""
+
+
+def task_code(direction: str, rows_to_skip: int) -> str:
+    """A task's Field Robot Event code, e.g. ``2L``: turn left, skip one row (from any start lane)."""
+    from lerobot_rowturn.sim.task import Task  # here: --help loads no simulator
+
+    return Task(0, direction, rows_to_skip).fre_code
+
+
 START_CLIP_STEPS = 30
 """Length of a start clip (3 s at 10 Hz): the departure from rest, which full episodes hold once each."""
 
@@ -43,19 +89,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", choices=tuple(RECIPES), default="cpu-turn", help="the bundled policy config to train"
     )
-    parser.add_argument("--mpc-episodes", type=int, default=80, help="MPC demonstrations")
-    parser.add_argument(
-        "--dart-episodes", type=int, default=40, help="MPC demonstrations with DART recovery noise"
-    )
-    parser.add_argument(
-        "--teleop-episodes", type=int, default=0, help="synthetic-teleop crash-and-recover demonstrations"
-    )
-    parser.add_argument(
-        "--start-episodes",
-        type=int,
-        default=200,
-        help=f"MPC start clips: the first {START_CLIP_STEPS} steps of an episode, for the policy's departure",
-    )
+    sources = {
+        "mpc": "MPC demonstrations",
+        "dart": "MPC demonstrations with DART recovery noise",
+        "teleop": "synthetic-teleop crash-and-recover demonstrations",
+        "starts": f"MPC start clips: the first {START_CLIP_STEPS} steps of an episode, for the policy's"
+        " departure",
+    }
+    for source, what in sources.items():
+        defaults = ", ".join(f"{name} {recipe.episodes[source]}" for name, recipe in RECIPES.items())
+        parser.add_argument(
+            f"--{'start' if source == 'starts' else source}-episodes",
+            dest=f"{source}_episodes",
+            type=int,
+            help=f"{what}, over the recipe's tasks (default: the config's, {defaults})",
+        )
     parser.add_argument("--steps", type=int, help="training steps (default: the config's)")
     parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
     parser.add_argument(
@@ -66,7 +114,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--eval-seed",
         type=int,
         help="first held-out seed, episode k: seed + k (default: the config's, "
-        + ", ".join(f"{name} {seed}" for name, seed in RECIPES.items())
+        + ", ".join(f"{name} {recipe.eval_seed}" for name, recipe in RECIPES.items())
         + ")",
     )
     parser.add_argument(
@@ -115,21 +163,22 @@ def collect_argvs(args: argparse.Namespace, config: dict[str, Any]) -> dict[str,
     state = ",".join(config["env"]["state_features"])
     # A policy that reads no image is collected for without cameras: at physics speed, the same episodes.
     rig = [] if _cameras(config) else ["--cameras", NO_CAMERAS]
-    sources: tuple[tuple[str, str, int, list[str]], ...] = (
-        ("mpc", "mpc", args.mpc_episodes, []),
-        ("dart", "mpc", args.dart_episodes, ["--perturb", "dart"]),
-        ("teleop", "synthetic-teleop", args.teleop_episodes, []),
-        ("starts", "mpc", args.start_episodes, ["--max-steps", str(START_CLIP_STEPS)]),
+    sources: tuple[tuple[str, str, list[str]], ...] = (
+        ("mpc", "mpc", []),
+        ("dart", "mpc", ["--perturb", "dart"]),
+        ("teleop", "synthetic-teleop", []),
+        ("starts", "mpc", ["--max-steps", str(START_CLIP_STEPS)]),
     )
+    task = RECIPES[args.config].collect_task_argv()
     return {
         name: [
             *("--expert", expert, "--episodes", str(n), "--seed", str(TRAIN_SEEDS[name])),
             *("--out", str(args.out / "raw" / name), "--workers", str(args.workers)),
-            *("--state-features", state, "--lidar-clutter", _lidar_clutter(args, config), *TASK, *extra),
+            *("--state-features", state, "--lidar-clutter", _lidar_clutter(args, config), *task, *extra),
             *("--image-height", image_size[0], "--image-width", image_size[1], *rig),
         ]
-        for name, expert, n, extra in sources
-        if n > 0
+        for name, expert, extra in sources
+        if (n := getattr(args, f"{name}_episodes")) > 0
     }
 
 
@@ -150,22 +199,22 @@ def train_flags(args: argparse.Namespace, config: dict[str, Any], repo_id: str, 
 
 
 def eval_argv(args: argparse.Namespace, config: dict[str, Any]) -> list[str]:
-    """The ``rowturn eval`` arguments every evaluation shares, the policy's and the MPC's."""
-    argv = [*TASK, "--initial-condition", "random", "--episodes", str(args.eval_episodes)]
+    """The ``rowturn eval`` arguments every evaluation shares, the policy's and the MPC's, on every task
+    (less the task's flags)."""
+    argv = ["--initial-condition", "random", "--episodes", str(args.eval_episodes)]
     argv += ["--episode-length", str(args.eval_episode_length), "--seed", str(args.eval_seed)]
     argv += ["--lidar-clutter", _lidar_clutter(args, config)]
     return [*argv, "--demos", str(args.out / "raw" / next(iter(collect_argvs(args, config))))]
 
 
 def _check(args: argparse.Namespace) -> None:
+    recipe = RECIPES[args.config]
     if args.eval_seed is None:
-        args.eval_seed = RECIPES[args.config]
-    counts = {
-        "mpc": args.mpc_episodes,
-        "dart": args.dart_episodes,
-        "teleop": args.teleop_episodes,
-        "starts": args.start_episodes,
-    }
+        args.eval_seed = recipe.eval_seed
+    for source, default in recipe.episodes.items():
+        if getattr(args, f"{source}_episodes") is None:
+            setattr(args, f"{source}_episodes", default)
+    counts = {source: getattr(args, f"{source}_episodes") for source in TRAIN_SEEDS}
     if min(counts.values()) < 0 or sum(counts.values()) < 1:
         raise ValueError("episode counts must be >= 0 and at least one demonstration is needed")
     for source, first in TRAIN_SEEDS.items():
@@ -190,6 +239,42 @@ def _checkpoints(run_dir: Path, every: int | None) -> dict[int, Path]:
     }
 
 
+def evaluate_tasks(
+    out: Path, name: str, folder: Path, argv: list[str], recipe: Recipe, stages: dict[str, dict[str, Any]]
+) -> dict[str, Any]:
+    """``rowturn eval`` with ``argv`` on every task of the recipe, each a stage (``name``, or
+    ``name_<task>`` into ``folder/<task>`` where there are several); returns the metrics of all their
+    episodes together, with ``by_task``. Several tasks also get their pooled ``metrics.json``,
+    ``metrics.md`` and ``birdseye.png`` in ``folder``, where one task has its own."""
+    from lerobot_rowturn.evaluation.metrics import aggregate, markdown_table, read_jsonl, summarize
+    from lerobot_rowturn.evaluation.runners import EPISODES_FILE
+
+    several = len(recipe.tasks) > 1
+    episodes, by_task = [], {}
+    for direction, skip in recipe.tasks:
+        code = task_code(direction, skip)
+        where = folder / code if several else folder
+        task = ["--direction", direction, "--rows-to-skip", str(skip), "--out", str(where)]
+        key = f"{name}_{code}" if several else name
+        stages[key] = stage(out, key, partial(run_rowturn, "eval", [*argv, *task]))
+        seed, n = int(argv[argv.index("--seed") + 1]), int(argv[argv.index("--episodes") + 1])
+        records = read_jsonl(where / EPISODES_FILE, start_seed=seed, n_episodes=n)
+        episodes += records
+        by_task[code] = summarize(records)
+    metrics = {**aggregate(episodes), "by_task": by_task}
+    if several:
+        from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records
+
+        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        tasks = ", ".join(by_task)
+        (folder / "metrics.md").write_text(markdown_table(metrics, title=f"CornRowTurn-v0: {name}, {tasks}"))
+        demos = load_demonstrations(argv[argv.index("--demos") + 1])
+        birdseye_figure(
+            {"demonstrations": demos, "evaluation": tracks_from_records(episodes)}, folder / "birdseye.png"
+        )
+    return metrics
+
+
 def _report(
     out: Path,
     stages: dict[str, dict[str, Any]],
@@ -197,7 +282,11 @@ def _report(
     config: dict,
     args: argparse.Namespace,
 ) -> Path:
-    final = curve[-1]
+    from lerobot_rowturn.sim.task import Task
+
+    final, recipe = curve[-1], RECIPES[args.config]
+    tasks = "; ".join(Task(0, d, s).describe() for d, s in recipe.tasks)
+    several = len(recipe.tasks) > 1
     return write_report(
         out,
         "recipe.md",
@@ -208,6 +297,10 @@ def _report(
         environment_state_features=config["env"].get("environment_state_features", []),
         lidar_clutter=_lidar_clutter(args, config),
         eval_seed=args.eval_seed,
+        eval_episodes=args.eval_episodes,
+        tasks=tasks,
+        breakdown="by_task" if several else "by",
+        columns=[task_code(d, s) for d, s in recipe.tasks] if several else ["in_row", "row_end"],
         curve=curve,
         final=final,
         final_metrics=(out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
@@ -220,7 +313,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    config = _recipe_config(args.config)
+    config, recipe = _recipe_config(args.config), RECIPES[args.config]
     repo_id = f"local/rowturn_{args.config.replace('-', '_')}"
     steps = args.steps or config["steps"]
     state = ",".join(config["env"]["state_features"])
@@ -250,23 +343,27 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     evaluate = eval_argv(args, config)
     curve = []
     for step, checkpoint in _checkpoints(run_dir, args.eval_freq).items():
-        folder = out / "eval" / f"{step:06d}"
-        argv = ["--policy.path", str(checkpoint), "--device", args.device, *evaluate, "--out", str(folder)]
+        argv = ["--policy.path", str(checkpoint), "--device", args.device, *evaluate]
         # The preset's re-planning rate, whatever the checkpoint says: training does not read it.
         argv += ["--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
-        stages[f"eval_{step:06d}"] = stage(out, f"eval_{step:06d}", partial(run_rowturn, "eval", argv))
-        metrics = json.loads((folder / "metrics.json").read_text())
-        by_init = metrics["by"]["initial_condition"]
+        metrics = evaluate_tasks(out, f"eval_{step:06d}", out / "eval" / f"{step:06d}", argv, recipe, stages)
         curve.append(
-            {"step": step, "episodes": args.eval_episodes, "overall": metrics["overall"], "by": by_init}
+            {
+                "step": step,
+                "episodes": metrics["overall"]["episodes"],
+                "overall": metrics["overall"],
+                "by": metrics["by"]["initial_condition"],
+                "by_task": metrics["by_task"],
+            }
         )
-    mpc_argv = ["--expert", "mpc", *evaluate, "--state-features", state, "--out", str(out / "eval" / "mpc")]
-    stages["eval_mpc"] = stage(out, "eval_mpc", lambda: run_rowturn("eval", mpc_argv))
+    mpc_argv = ["--expert", "mpc", *evaluate, "--state-features", state]
+    mpc = evaluate_tasks(out, "eval_mpc", out / "eval" / "mpc", mpc_argv, recipe, stages)
     final = curve[-1]
-    mpc_metrics = json.loads((out / "eval" / "mpc" / "metrics.json").read_text())["overall"]
     from lerobot_rowturn.evaluation.plots import learning_curve_figure
 
-    learning_curve_figure(curve, {"policy": final["overall"], "MPC": mpc_metrics}, out / "learning_curve.png")
+    learning_curve_figure(
+        curve, {"policy": final["overall"], "MPC": mpc["overall"]}, out / "learning_curve.png"
+    )
     (out / "learning_curve.json").write_text(json.dumps(curve, indent=2) + "\n")
     report = _report(out, stages, curve, config, args)
     return {
@@ -277,8 +374,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "success_rate": final["overall"]["success_rate"],
         "success_ci95": final["overall"]["success_ci95"],
         "success_by_initial_condition": {k: v["success_rate"] for k, v in final["by"].items()},
-        "mpc_success_rate": mpc_metrics["success_rate"],
-        "episodes": args.eval_episodes,
+        "success_by_task": {k: v["success_rate"] for k, v in final["by_task"].items()},
+        "mpc_success_rate": mpc["overall"]["success_rate"],
+        "mpc_success_by_task": {k: v["success_rate"] for k, v in mpc["by_task"].items()},
+        "episodes": final["episodes"],
         "steps": final["step"],
         "minutes": round((time.perf_counter() - start) / 60, 2),
     }

@@ -166,17 +166,19 @@ def birdseye_figure(panels: Mapping[str, Sequence[Track]], path: str | Path, max
 
 
 def learning_curve_figure(curve: list[dict[str, Any]], final: dict[str, Any], path: Path) -> Path:
-    """Success (95% Wilson interval) against training steps, overall and per initial condition, beside
-    the final policy's per-phase cross-track and heading errors (``rowturn recipe``'s figure)."""
+    """Success (95% Wilson interval) against training steps, overall and per task where the curve has
+    several (``by_task``), else per initial condition (``by``), beside the final policy's per-phase
+    cross-track errors against the MPC's (``rowturn recipe``'s figure)."""
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 2]})
     steps = np.array([c["step"] for c in curve])
     rate = np.array([c["overall"]["success_rate"] for c in curve])
     ci = np.array([c["overall"]["success_ci95"] for c in curve])
     ax.errorbar(steps, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], fmt="o-", capsize=4, label="overall")
-    for init, style in (("in_row", "s--"), ("row_end", "^--")):
-        points = [(c["step"], c["by"][init]["success_rate"]) for c in curve if init in c["by"]]
-        if points:
-            ax.plot(*zip(*points, strict=True), style, alpha=0.7, label=init)
+    breakdown = "by_task" if len(curve[-1].get("by_task", {})) > 1 else "by"
+    markers = "s^vDP*"
+    for i, group in enumerate(sorted({g for c in curve for g in c[breakdown]})):
+        points = [(c["step"], c[breakdown][group]["success_rate"]) for c in curve if group in c[breakdown]]
+        ax.plot(*zip(*points, strict=True), f"{markers[i % len(markers)]}--", alpha=0.7, label=group)
     ax.set(xlabel="training steps", ylabel="success rate", ylim=(-0.03, 1.03), title="held-out success")
     ax.grid(alpha=0.3)
     ax.legend()

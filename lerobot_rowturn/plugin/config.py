@@ -40,15 +40,15 @@ from lerobot_rowturn.evaluation.metrics import EpisodeMetricsLogger
 from lerobot_rowturn.sim.env import CornRowTurnEnv, state_names
 from lerobot_rowturn.sim.lidar import DEFAULT_LIDAR_CLUTTER
 
-POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "cpu-vision", "paper")
+POLICY_CONFIGS = ("cpu-tiny", "cpu-turn", "cpu-vision", "cpu-goal", "paper")
 
 
 def policy_config_path(name: str) -> Path:
     """A bundled diffusion training config for ``lerobot-train --config_path=...``.
 
-    ``cpu-tiny`` trains a few hundred steps in minutes on two CPU cores; ``cpu-turn`` (state and lidar)
-    and ``cpu-vision`` (three cameras and proprioception) are the CPU recipes of ``rowturn recipe``;
-    ``paper`` is the GPU recipe.
+    ``cpu-tiny`` trains a few hundred steps in minutes on two CPU cores; ``cpu-turn`` (state and lidar),
+    ``cpu-vision`` (three cameras and proprioception) and ``cpu-goal`` (state, goal and the realistic
+    lidar, four tasks) are the CPU recipes of ``rowturn recipe``; ``paper`` is the GPU recipe.
     Both still need ``--dataset.repo_id`` (and ``--dataset.root`` for a local dataset).
     """
     if name not in POLICY_CONFIGS:
