@@ -1,5 +1,6 @@
-"""DAgger at toy size: a tiny state-only diffusion policy from stock ``lerobot-train``, then one
-``rowturn dagger`` round on two episodes; and the labeller's β-mixture without a policy."""
+"""DAgger at toy size: a tiny goal-conditioned state-only diffusion policy from stock ``lerobot-train``,
+then one ``rowturn dagger`` round on two episodes over the four tasks; and the labeller's β-mixture
+without a policy."""
 
 import json
 import os
@@ -19,9 +20,11 @@ from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-STATE = "velocity,heading,displacement,lidar"  # the cpu-turn recipe's: no camera
+STATE = "velocity,heading,displacement,goal,lidar"  # the cpu-goal recipe's: no camera
 REPO = "local/dagger_test"
 TASK = ["--direction", "left", "--rows-to-skip", "1", "--initial-condition", "in_row"]
+TASKS = ["--direction", "random", "--rows-to-skip", "1,2", "--initial-condition", "in_row"]
+"""The four tasks of the goal-conditioned recipe, drawn per rollout and evaluated one by one."""
 
 
 def _rowturn(argv):
@@ -75,7 +78,7 @@ def test_labeller_executes_the_learner_and_records_the_expert_and_mixes_by_beta(
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """Two MPC episodes without cameras, their state-only dataset and two steps of stock lerobot-train
-    from the cpu-turn config (state and lidar)."""
+    from the cpu-goal config (state, goal and the realistic lidar)."""
     from lerobot_rowturn.plugin.config import policy_config_path
 
     root = tmp_path_factory.mktemp("dagger_base")
@@ -102,7 +105,7 @@ def trained(tmp_path_factory):
     )
     command = [
         str(BIN / "lerobot-train"),
-        f"--config_path={policy_config_path('cpu-turn')}",
+        f"--config_path={policy_config_path('cpu-goal')}",
         f"--dataset.repo_id={REPO}",
         f"--dataset.root={dataset}",
         *("--steps=2", "--save_freq=2", "--batch_size=4", "--num_workers=0", "--log_freq=1"),
@@ -115,15 +118,17 @@ def trained(tmp_path_factory):
 
 def _mpc_labels(meta, commands):
     """The MPC's commands along the episode of ``meta`` when ``commands`` are executed: its labels."""
-    env = CornRowTurnEnv(
+    env = CornRowTurnEnv(  # the rollouts' env: the same draws from the seed
         cameras="none",
         state_features=tuple(STATE.split(",")),
-        direction="left",
-        rows_to_skip=1,
+        lidar_clutter="realistic",
+        direction=("left", "right"),
+        rows_to_skip=(1, 2),
         initial_condition="in_row",
     )
     mpc = MPCController()
     obs, info = env.reset(seed=meta["seed"])
+    assert env.task.to_dict() == meta["task"]
     mpc.reset(env)
     labels = []
     for command in commands:
@@ -141,7 +146,7 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     argv = [
         *("dagger", "--policy.path", str(checkpoint), "--dataset-root", str(base), "--repo-id", REPO),
         *("--out", str(out), "--rounds", "1", "--episodes-per-round", "2", "--seed", "900"),
-        *("--train-steps", "2", "--eval-episodes", "1", "--eval-seed", "7000", "--max-steps", "12", *TASK),
+        *("--train-steps", "2", "--eval-episodes", "1", "--eval-seed", "7000", "--max-steps", "12", *TASKS),
     ]
     summary = _rowturn(argv)
 
@@ -175,13 +180,35 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     stats = json.loads((out / "dataset/meta/stats.json").read_text())
     np.testing.assert_allclose(load_file(normalizer)["action.mean"], stats["action"]["mean"], rtol=1e-5)
 
-    # Both checkpoints evaluated on the same held-out seed; the summary gives them with their intervals.
+    # Both checkpoints evaluated on the same held-out seed, each task apart; the summary gives them with
+    # their intervals, pooled and per task.
     assert summary["final_checkpoint"] == str(new) and summary["dataset_episodes"] == before + 2
     assert [r["round"] for r in summary["rounds"]] == [0, 1]
+    codes = ["2L", "2R", "3L", "3R"]
     for r in (0, 1):
-        records = [json.loads(line) for line in (out / f"eval/round_{r:02d}/episodes.jsonl").open()]
-        assert [rec["seed"] for rec in records] == [7000]
-        assert summary["rounds"][r]["episodes"] == 1 and len(summary["rounds"][r]["success_ci95"]) == 2
-    assert "| 1 |" in (out / "dagger.md").read_text()
+        for code in codes:
+            folder = out / f"eval/round_{r:02d}" / code
+            records = [json.loads(line) for line in (folder / "episodes.jsonl").open()]
+            skip, direction = int(code[0]) - 1, {"L": "left", "R": "right"}[code[1]]
+            assert [(rec["seed"], rec["direction"], rec["rows_to_skip"]) for rec in records] == [
+                (7000, direction, skip)
+            ]
+        assert summary["rounds"][r]["episodes"] == 4 and len(summary["rounds"][r]["success_ci95"]) == 2
+        assert list(summary["rounds"][r]["by_task"]) == codes
+    table = (out / "dagger.md").read_text()
+    assert "| 1 |" in table and "| 2L | 2R | 3L | 3R |" in table
     again = _rowturn(argv)  # every stage is reused
     assert again["rounds"] == summary["rounds"] and again["minutes"] < 0.2
+
+
+def test_dagger_refuses_several_tasks_for_a_policy_blind_to_the_goal(tmp_path):
+    checkpoint, dataset = tmp_path / "policy", tmp_path / "dataset"
+    (dataset / "meta").mkdir(parents=True)
+    (dataset / "meta/info.json").write_text("{}")
+    checkpoint.mkdir()
+    (checkpoint / "train_config.json").write_text('{"env": {"state_features": ["velocity", "lidar"]}}')
+    argv = ["dagger", "--policy.path", str(checkpoint), "--dataset-root", str(dataset), "--repo-id", REPO]
+    argv += ["--out", str(tmp_path / "out"), *TASKS]
+    with pytest.raises(ValueError, match="4 tasks need a policy that reads the goal"):
+        _rowturn(argv)
+    assert not (tmp_path / "out").exists()

@@ -400,3 +400,22 @@ def test_the_env_without_cameras_steps_the_same_episode_without_rendering(monkey
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
     for e in (plain, seen):
         e.close()
+
+
+def test_the_cameraless_birdseye_draws_its_map_once_an_episode_and_anew_after_reset():
+    """The map under the robot is kept between frames: each frame equals a fresh env's at the same
+    state, the trajectory grows on it, and a reset onto another field draws that field."""
+    kept, fresh = (CornRowTurnEnv(cameras="none", render_mode="rgb_array") for _ in range(2))
+    for seed in (3, 4):
+        kept.reset(seed=seed)
+        first = kept.render()
+        for _ in range(5):
+            kept.step([0.6, 0.0])
+        fresh.reset(seed=seed)
+        for _ in range(5):
+            fresh.step([0.6, 0.0])
+        assert kept._birdseye_plan is not None
+        np.testing.assert_array_equal(kept.render(), fresh.render())
+        assert (kept.render() != first).any()  # the trajectory moved on
+    kept.close()
+    fresh.close()

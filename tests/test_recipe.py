@@ -7,13 +7,19 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS, task_code
+from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS
+from lerobot_rowturn.cli.stages import task_code
 from lerobot_rowturn.plugin.config import policy_config_path
 from lerobot_rowturn.sim.env import state_names
 
 
 def _recipe(argv):
     args = build_parser().parse_args(["recipe", *argv])
+    return args._run(args)
+
+
+def _compare(argv):
+    args = build_parser().parse_args(["compare", *argv])
     return args._run(args)
 
 
@@ -81,6 +87,11 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     assert (out / "eval/000003/birdseye.png").is_file()
     if len(tasks) > 1:
         assert all(f" {code} |" in report for code in codes)  # the learning curve's table, per task
+        # The pooled evaluations compare as rowturn eval's do, task by task.
+        table = out / "compare.md"
+        compared = _compare([f"policy={out / 'eval/000003'}", f"mpc={out / 'eval/mpc'}", "--out", str(table)])
+        assert compared["episodes"] == len(tasks) and set(compared["arms"]) == {"policy", "mpc"}
+        assert "| " + " | ".join(codes) + " |" in table.read_text()
     assert (out / "learning_curve.png").stat().st_size > 10_000
     again = _recipe(argv)  # every stage is reused
     assert again["success_rate"] == summary["success_rate"] and again["minutes"] < 0.5

@@ -1,8 +1,10 @@
-"""Compare evaluations run on the same seeds: success with 95% intervals, overall and per initial
-condition, and each arm's difference from the first (Newcombe's interval), as a Markdown table.
+"""Compare evaluations run on the same seeds: success with 95% intervals, overall, per initial condition
+and per task (where the evaluations cover several), and each arm's difference from the first (Newcombe's
+interval), as a Markdown table.
 
-Each ARM is ``NAME=DIR`` with ``DIR`` the ``--out`` of a ``rowturn eval``; the arms must have evaluated
-exactly the same seeds, so that they differ only in what was evaluated.
+Each ARM is ``NAME=DIR`` with ``DIR`` the ``--out`` of a ``rowturn eval``, or an evaluation folder of
+``rowturn recipe`` or ``rowturn dagger`` (on several tasks: the pooled one); the arms must have
+evaluated exactly the same seeds and tasks, so that they differ only in what was evaluated.
 """
 
 from __future__ import annotations
@@ -29,8 +31,8 @@ def _arm(text: str) -> tuple[str, Path]:
     return name, Path(folder)
 
 
-def _evaluation(folder: Path) -> tuple[dict[str, Any], list[int]]:
-    """The metrics ``rowturn eval`` wrote in ``folder`` and the seeds of its episodes."""
+def _evaluation(folder: Path) -> tuple[dict[str, Any], list[tuple[int, str, int]]]:
+    """The metrics ``rowturn eval`` wrote in ``folder`` and the seed and task of each of its episodes."""
     from lerobot_rowturn.evaluation.metrics import read_jsonl
     from lerobot_rowturn.evaluation.runners import EPISODES_FILE
 
@@ -40,7 +42,7 @@ def _evaluation(folder: Path) -> tuple[dict[str, Any], list[int]]:
     metrics = json.loads(metrics_file.read_text())
     n = metrics["overall"]["episodes"]
     episodes = read_jsonl(folder / EPISODES_FILE, start_seed=metrics["seed"], n_episodes=n)
-    return metrics, sorted(e["seed"] for e in episodes)
+    return metrics, sorted((e["seed"], e["direction"], e["rows_to_skip"]) for e in episodes)
 
 
 def _cell(summary: dict[str, Any]) -> str:
@@ -58,16 +60,21 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     (ref, (ref_metrics, ref_seeds)), *others = evaluations.items()
     for name, (_, seeds) in others:
         if seeds != ref_seeds:
-            raise ValueError(f"arm {name!r} evaluated other seeds than {ref!r}: compare on the same seeds")
+            raise ValueError(
+                f"arm {name!r} evaluated other seeds or tasks than {ref!r}: compare on the same ones"
+            )
 
-    header = ["arm", "success [95% CI]", *INITIAL_CONDITIONS, f"difference from {ref} [95% CI]"]
+    tasks = list(ref_metrics.get("by_task", {})) if len(ref_metrics.get("by_task", {})) > 1 else []
+    header = ["arm", "success [95% CI]", *INITIAL_CONDITIONS, *tasks, f"difference from {ref} [95% CI]"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    summary: dict[str, Any] = {"seeds": [ref_seeds[0], ref_seeds[-1]], "episodes": len(ref_seeds), "arms": {}}
+    numbers = [seed for seed, _, _ in ref_seeds]
+    summary: dict[str, Any] = {"seeds": [min(numbers), max(numbers)], "episodes": len(ref_seeds), "arms": {}}
     k0, n0 = ref_metrics["overall"]["successes"], ref_metrics["overall"]["episodes"]
     for name, (metrics, _) in evaluations.items():
         overall, by_init = metrics["overall"], metrics["by"]["initial_condition"]
         k, n = overall["successes"], overall["episodes"]
         per_init = [_cell(by_init[init]) if init in by_init else "-" for init in INITIAL_CONDITIONS]
+        per_init += [_cell(metrics["by_task"][task]) for task in tasks]
         diff = None if name == ref else difference_interval(k0, n0, k, n)
         delta = "" if diff is None else f"{k / n - k0 / n0:+.2f} [{diff[0]:+.2f}, {diff[1]:+.2f}]"
         lines.append(f"| {name} | {_cell(overall)} | {' | '.join(per_init)} | {delta} |")

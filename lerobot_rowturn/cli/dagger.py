@@ -1,6 +1,8 @@
 """DAgger with the privileged MPC: the policy drives, the MPC labels every state it reaches, retrain, repeat.
 
-Round 0 evaluates ``--policy.path`` with ``rowturn eval`` on the held-out seeds ``--eval-seed`` + k. Each
+Round 0 evaluates ``--policy.path`` with ``rowturn eval`` on the held-out seeds ``--eval-seed`` + k, on
+each task (``--direction random`` and ``--rows-to-skip 1,2``: the four, for a policy that reads the goal;
+rollouts draw the task per episode). Each
 round r = 1..R then: rolls the current policy out on ``--episodes-per-round`` new seeds (round r's
 episode k: ``--seed + (r-1) * N + k``) while the MPC, stepped on the true state, labels what it would
 have commanded (`experts.dagger.DaggerLabeller`; with ``--beta``, the MPC's own command is executed with
@@ -30,12 +32,12 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage
-from lerobot_rowturn.constants import MAX_EPISODE_STEPS, RANDOM
+from lerobot_rowturn.cli.stages import evaluate_tasks, last_checkpoint, lerobot_train, run_rowturn, stage
+from lerobot_rowturn.constants import DIRECTIONS, MAX_EPISODE_STEPS, RANDOM
 
 DEFAULT_SEED = 8_000_000
 """First rollout seed: clear of `recipe.TRAIN_SEEDS` and of the recipes' held-out seeds."""
-ROUND_FIELDS = ("round", "success_rate", "success_ci95", "episodes")
+ROUND_FIELDS = ("round", "success_rate", "success_ci95", "episodes", "by_task")
 """What the printed summary gives of each round (``dagger.json`` has the whole row)."""
 DEFAULT_EVAL_SEED = 5_000_000
 """The ``cpu-turn`` recipe's held-out seeds, so that round 0 can be read beside its learning curve."""
@@ -75,7 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=0.5,
         help="the MPC labels up to this cross-track error (m) from its path; beyond it the episode ends",
     )
-    options.add_task_arguments(parser, direction="left", initial_condition=RANDOM)
+    options.add_task_arguments(
+        parser,
+        direction="left",
+        initial_condition=RANDOM,
+        rows_to_skip=(1,),
+        rows_to_skip_type=options.int_choices,
+    )
     parser.add_argument(
         "--policy.n_action_steps",
         dest="n_action_steps",
@@ -99,8 +107,22 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"the held-out seeds from --eval-seed {args.eval_seed} overlap the rollout seeds")
     if not (args.policy_path / "train_config.json").is_file():
         raise ValueError(f"{args.policy_path} is not a lerobot-train checkpoint (no train_config.json)")
+    from lerobot_rowturn.evaluation.policy import checkpoint_env
+
+    state = checkpoint_env(args.policy_path).get("state_features") or []
+    if len(tasks(args)) > 1 and "goal" not in state:
+        raise ValueError(
+            f"{len(tasks(args))} tasks need a policy that reads the goal; the state of {args.policy_path}"
+            f" is {state}"
+        )
     if not (args.dataset_root / "meta" / "info.json").is_file():
         raise ValueError(f"{args.dataset_root} is not a LeRobotDataset (no meta/info.json)")
+
+
+def tasks(args: argparse.Namespace) -> list[tuple[str, int]]:
+    """``(direction, rows_to_skip)`` of every task the options name, skip by skip."""
+    directions = DIRECTIONS if args.direction == RANDOM else (args.direction,)
+    return [(d, s) for s in args.rows_to_skip for d in directions]
 
 
 def rollout_settings(args: argparse.Namespace, checkpoint: Path, beta: float) -> dict[str, Any]:
@@ -271,31 +293,36 @@ def _copy_dataset(source: Path, dataset: Path) -> dict[str, Any]:
     return {"source": str(source), "root": str(dataset), "episodes": _dataset_episodes(dataset)}
 
 
-def _row(r: int, checkpoint: Path, metrics_file: Path, **extra: Any) -> dict[str, Any]:
-    overall = json.loads(metrics_file.read_text())["overall"]
+def _row(r: int, checkpoint: Path, metrics: dict[str, Any], **extra: Any) -> dict[str, Any]:
+    overall = metrics["overall"]
     return {
         "round": r,
         "checkpoint": str(checkpoint),
         "success_rate": overall["success_rate"],
         "success_ci95": overall["success_ci95"],
         "episodes": overall["episodes"],
+        "by_task": {code: f"{s['successes']}/{s['episodes']}" for code, s in metrics["by_task"].items()},
         **extra,
     }
 
 
 def table_markdown(rows: list[dict[str, Any]], eval_seed: int) -> str:
+    codes = list(rows[0]["by_task"]) if len(rows[0]["by_task"]) > 1 else []
     lines = [
         f"# DAgger rounds (held-out seeds from {eval_seed})",
         "",
-        "| round | held-out success | 95% CI | rollouts (their success) | dataset episodes | checkpoint |",
-        "|---|---|---|---|---|---|",
+        "| round | held-out success | 95% CI |"
+        + "".join(f" {c} |" for c in codes)
+        + " rollouts (their success) | dataset episodes | checkpoint |",
+        "|---|---|---|" + "---|" * len(codes) + "---|---|---|",
     ]
     for row in rows:
         lo, hi = row["success_ci95"] or (float("nan"), float("nan"))
         rollout = f"{row['rollouts']} ({row['rollout_success_rate']:.0%})" if "rollouts" in row else "-"
         lines.append(
-            f"| {row['round']} | {row['success_rate']:.0%} of {row['episodes']} | [{lo:.2f}, {hi:.2f}] "
-            f"| {rollout} | {row['dataset_episodes']} | `{row['checkpoint']}` |"
+            f"| {row['round']} | {row['success_rate']:.0%} of {row['episodes']} | [{lo:.2f}, {hi:.2f}] |"
+            + "".join(f" {row['by_task'][c]} |" for c in codes)
+            + f" {rollout} | {row['dataset_episodes']} | `{row['checkpoint']}` |"
         )
     return "\n".join(lines) + "\n"
 
@@ -309,24 +336,28 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     stages: dict[str, dict[str, Any]] = {}
     stages["dataset"] = stage(out, "dataset", lambda: _copy_dataset(args.dataset_root.resolve(), dataset))
     evaluate = ["--episodes", str(args.eval_episodes), "--seed", str(args.eval_seed), "--device", args.device]
-    evaluate += ["--episode-length", str(args.max_steps), *_task_argv(args)]
+    evaluate += ["--episode-length", str(args.max_steps), "--preset", args.preset]
+    evaluate += [
+        "--initial-condition",
+        args.initial_condition,
+        "--init-noise-scale",
+        str(args.init_noise_scale),
+    ]
     if args.n_action_steps:
         evaluate += ["--policy.n_action_steps", str(args.n_action_steps)]
 
     def evaluation(r: int, checkpoint: Path) -> dict[str, Any]:
-        folder = out / "eval" / f"round_{r:02d}"
-        argv = ["--policy.path", str(checkpoint), *evaluate, "--out", str(folder)]
-        stages[f"eval_round_{r:02d}"] = stage(out, f"eval_round_{r:02d}", lambda: run_rowturn("eval", argv))
-        return stages[f"eval_round_{r:02d}"]
+        argv = ["--policy.path", str(checkpoint), *evaluate]
+        return evaluate_tasks(
+            out, f"eval_round_{r:02d}", out / "eval" / f"round_{r:02d}", argv, tasks(args), stages
+        )
 
     checkpoint = args.policy_path.resolve()
-    evaluation(0, checkpoint)
     episodes = stages["dataset"]["episodes"]
-    rows = [_row(0, checkpoint, out / "eval/round_00/metrics.json", dataset_episodes=episodes)]
+    rows = [_row(0, checkpoint, evaluation(0, checkpoint), dataset_episodes=episodes)]
     for r in range(1, args.rounds + 1):
         checkpoint, row = _round(args, r, checkpoint, out, stages)
-        evaluation(r, checkpoint)
-        rows.append(_row(r, checkpoint, out / "eval" / f"round_{r:02d}" / "metrics.json", **row))
+        rows.append(_row(r, checkpoint, evaluation(r, checkpoint), **row))
     (out / "dagger.json").write_text(json.dumps({"rounds": rows, "stages": stages}, indent=2) + "\n")
     (out / "dagger.md").write_text(table_markdown(rows, args.eval_seed))
     return {
@@ -373,14 +404,6 @@ def _round(
         "dataset_episodes": appended["total_episodes"],
     }
     return Path(trained["checkpoint"]), row
-
-
-def _task_argv(args: argparse.Namespace) -> list[str]:
-    return [
-        *("--preset", args.preset, "--direction", args.direction),
-        *("--rows-to-skip", str(args.rows_to_skip), "--initial-condition", args.initial_condition),
-        *("--init-noise-scale", str(args.init_noise_scale)),
-    ]
 
 
 def _append(argv: list[str], dataset: Path, seeds: list[int], raw: Path) -> dict[str, Any]:

@@ -28,7 +28,15 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.cli.stages import last_checkpoint, lerobot_train, run_rowturn, stage, write_report
+from lerobot_rowturn.cli.stages import (
+    evaluate_tasks,
+    last_checkpoint,
+    lerobot_train,
+    run_rowturn,
+    stage,
+    task_code,
+    write_report,
+)
 from lerobot_rowturn.constants import CAMERAS, DIRECTIONS, IMAGE_SIZE, MAX_EPISODE_STEPS, OBS_IMAGES, RANDOM
 from lerobot_rowturn.envs.cameras import NO_CAMERAS
 
@@ -71,13 +79,6 @@ RECIPES = {
     ),
 }
 """The bundled recipes by policy config name."""
-
-
-def task_code(direction: str, rows_to_skip: int) -> str:
-    """A task's Field Robot Event code, e.g. ``2L``: turn left, skip one row (from any start lane)."""
-    from lerobot_rowturn.sim.task import Task  # here: --help loads no simulator
-
-    return Task(0, direction, rows_to_skip).fre_code
 
 
 START_CLIP_STEPS = 30
@@ -239,42 +240,6 @@ def _checkpoints(run_dir: Path, every: int | None) -> dict[int, Path]:
     }
 
 
-def evaluate_tasks(
-    out: Path, name: str, folder: Path, argv: list[str], recipe: Recipe, stages: dict[str, dict[str, Any]]
-) -> dict[str, Any]:
-    """``rowturn eval`` with ``argv`` on every task of the recipe, each a stage (``name``, or
-    ``name_<task>`` into ``folder/<task>`` where there are several); returns the metrics of all their
-    episodes together, with ``by_task``. Several tasks also get their pooled ``metrics.json``,
-    ``metrics.md`` and ``birdseye.png`` in ``folder``, where one task has its own."""
-    from lerobot_rowturn.evaluation.metrics import aggregate, markdown_table, read_jsonl, summarize
-    from lerobot_rowturn.evaluation.runners import EPISODES_FILE
-
-    several = len(recipe.tasks) > 1
-    episodes, by_task = [], {}
-    for direction, skip in recipe.tasks:
-        code = task_code(direction, skip)
-        where = folder / code if several else folder
-        task = ["--direction", direction, "--rows-to-skip", str(skip), "--out", str(where)]
-        key = f"{name}_{code}" if several else name
-        stages[key] = stage(out, key, partial(run_rowturn, "eval", [*argv, *task]))
-        seed, n = int(argv[argv.index("--seed") + 1]), int(argv[argv.index("--episodes") + 1])
-        records = read_jsonl(where / EPISODES_FILE, start_seed=seed, n_episodes=n)
-        episodes += records
-        by_task[code] = summarize(records)
-    metrics = {**aggregate(episodes), "by_task": by_task}
-    if several:
-        from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records
-
-        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        tasks = ", ".join(by_task)
-        (folder / "metrics.md").write_text(markdown_table(metrics, title=f"CornRowTurn-v0: {name}, {tasks}"))
-        demos = load_demonstrations(argv[argv.index("--demos") + 1])
-        birdseye_figure(
-            {"demonstrations": demos, "evaluation": tracks_from_records(episodes)}, folder / "birdseye.png"
-        )
-    return metrics
-
-
 def _report(
     out: Path,
     stages: dict[str, dict[str, Any]],
@@ -346,7 +311,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         argv = ["--policy.path", str(checkpoint), "--device", args.device, *evaluate]
         # The preset's re-planning rate, whatever the checkpoint says: training does not read it.
         argv += ["--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
-        metrics = evaluate_tasks(out, f"eval_{step:06d}", out / "eval" / f"{step:06d}", argv, recipe, stages)
+        metrics = evaluate_tasks(
+            out, f"eval_{step:06d}", out / "eval" / f"{step:06d}", argv, recipe.tasks, stages
+        )
         curve.append(
             {
                 "step": step,
@@ -357,7 +324,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             }
         )
     mpc_argv = ["--expert", "mpc", *evaluate, "--state-features", state]
-    mpc = evaluate_tasks(out, "eval_mpc", out / "eval" / "mpc", mpc_argv, recipe, stages)
+    mpc = evaluate_tasks(out, "eval_mpc", out / "eval" / "mpc", mpc_argv, recipe.tasks, stages)
     final = curve[-1]
     from lerobot_rowturn.evaluation.plots import learning_curve_figure
 

@@ -1,6 +1,6 @@
 """The ``rowturn`` stages by name, and the building blocks of the multi-stage commands (``quickstart``,
-``recipe``): cached stages, in-process ``rowturn`` stages and stock ``lerobot-train`` runs that resume
-where they stopped.
+``recipe``, ``dagger``): cached stages, in-process ``rowturn`` stages, evaluations on several tasks and
+stock ``lerobot-train`` runs that resume where they stopped.
 
 Each stage module defines ``add_arguments(parser)`` and ``run(args) -> dict``; it is imported by name
 here, so that a stage that runs other stages imports none of them, and ``--help`` stays fast.
@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +79,58 @@ def run_rowturn(name: str, argv: list[str]) -> dict[str, Any]:
     add_stage(parser.add_subparsers(dest="stage", required=True), name)
     args = parser.parse_args([name, *argv])
     return {**args._run(args), "command": shlex.join(["rowturn", name, *argv])}
+
+
+def task_code(direction: str, rows_to_skip: int) -> str:
+    """A task's Field Robot Event code, e.g. ``2L``: turn left, skip one row (from any start lane)."""
+    from lerobot_rowturn.sim.task import Task  # here: --help loads no simulator
+
+    return Task(0, direction, rows_to_skip).fre_code
+
+
+def evaluate_tasks(
+    out: Path,
+    name: str,
+    folder: Path,
+    argv: list[str],
+    tasks: list[tuple[str, int]],
+    stages: dict[str, dict[str, Any]],
+) -> dict[str, Any]:
+    """``rowturn eval`` with ``argv`` (its ``--seed``, ``--episodes`` and ``--demos``, no task) on each
+    ``(direction, rows_to_skip)`` of ``tasks``, each a stage of ``out`` (``name``, or ``name_<task>`` into
+    ``folder/<task>`` where there are several, `task_code`); returns the metrics of all their episodes
+    together, with ``by_task``. Several tasks also get their pooled ``episodes.jsonl``, ``metrics.json``,
+    ``metrics.md`` and ``birdseye.png`` in ``folder``, where one task has its own."""
+    from lerobot_rowturn.evaluation.metrics import aggregate, markdown_table, read_jsonl, summarize
+    from lerobot_rowturn.evaluation.runners import EPISODES_FILE
+
+    several = len(tasks) > 1
+    seed, n = int(argv[argv.index("--seed") + 1]), int(argv[argv.index("--episodes") + 1])
+    episodes, by_task = [], {}
+    for direction, skip in tasks:
+        code = task_code(direction, skip)
+        where = folder / code if several else folder
+        task = ["--direction", direction, "--rows-to-skip", str(skip), "--out", str(where)]
+        key = f"{name}_{code}" if several else name
+        stages[key] = stage(out, key, partial(run_rowturn, "eval", [*argv, *task]))
+        records = read_jsonl(where / EPISODES_FILE, start_seed=seed, n_episodes=n)
+        episodes += records
+        by_task[code] = summarize(records)
+    metrics = {**aggregate(episodes), "by_task": by_task}
+    if several:  # the pooled evaluation, as `rowturn eval` writes one (`rowturn compare` reads it)
+        from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records
+        from lerobot_rowturn.evaluation.runners import write_as_one_run
+
+        write_as_one_run(folder, episodes)
+        metrics = {"evaluated": f"{name} on {len(tasks)} tasks", "seed": seed, **metrics}
+        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+        title = f"CornRowTurn-v0: {name}, {', '.join(by_task)}"
+        (folder / "metrics.md").write_text(markdown_table(metrics, title=title))
+        demos = load_demonstrations(argv[argv.index("--demos") + 1]) if "--demos" in argv else []
+        birdseye_figure(
+            {"demonstrations": demos, "evaluation": tracks_from_records(episodes)}, folder / "birdseye.png"
+        )
+    return metrics
 
 
 def commands_as_run(stages: dict[str, dict[str, Any]]) -> list[str]:

@@ -202,7 +202,13 @@ def run_blocks(evaluation: Evaluation, out: Path, ray_address: str) -> list[dict
             bar.update(len(block))
 
         run_ray_tasks(ray_address, os.cpu_count() or 1, evaluate, blocks, done)
-    run_id = uuid.uuid4().hex[:12]  # one run, as readers of episodes.jsonl expect (`read_jsonl`)
-    records = [{**r, "run_id": run_id} for r in sorted(records, key=lambda r: r["seed"])]
+    return write_as_one_run(out, sorted(records, key=lambda r: r["seed"]))
+
+
+def write_as_one_run(out: Path, records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``records`` (from several runs) as one run's in ``out / EPISODES_FILE``, as readers of it expect
+    (`metrics.read_jsonl`); returns them with their new run id."""
+    run_id = uuid.uuid4().hex[:12]
+    records = [{**r, "run_id": run_id} for r in records]
     (out / EPISODES_FILE).write_text("".join(json.dumps(r) + "\n" for r in records))
     return records

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import cv2
@@ -223,6 +223,8 @@ class CornRowTurnEnv(gym.Env):
         self.lidar: Lidar | None = None
         """The 2-D lidar, when the state holds it."""
         self._images: list[np.ndarray] = []
+        self._birdseye_plan: np.ndarray | None = None
+        """Without cameras, the episode's bird's-eye map before the robot: drawn once, copied per frame."""
         self.task_description = ""
 
     # -- gymnasium API ----------------------------------------------------------------------------------
@@ -261,6 +263,7 @@ class CornRowTurnEnv(gym.Env):
             lod_distance=self.corn_lod_distance,
         )
         self.data = mujoco.MjData(self.world.model)
+        self._birdseye_plan = None
         self._v_index, self._omega_index = velocity_indices(self.world.model)
         self.lidar = Lidar(self.world.model, self.lidar_clutter) if "lidar" in self.state_features else None
         self._randomise_appearance(self.world.model, rng)
@@ -376,14 +379,6 @@ class CornRowTurnEnv(gym.Env):
         f = self.field
         half = 0.5 * max(f.row_y[-1] - f.row_y[0] + 1.0, 5.0)
         centre = np.array([f.headland_x - half + 1.5, 0.5 * (f.row_y[0] + f.row_y[-1]), 0.0])
-        if self.cameras:
-            fovy = self._world.model.vis.global_.fovy
-            distance = half / np.tan(np.deg2rad(fovy) / 2)
-            img = self._camera_rig().render_birdseye(self._world.model, self.data, centre, distance, size)
-            if img.shape[0] != size:
-                img = cv2.resize(img, (size, size), interpolation=cv2.INTER_LINEAR)
-        else:
-            img = np.full((size, size, 3), SOIL_RGB, np.uint8)
         scale = size / (2 * half)
 
         def px(xy: np.ndarray) -> np.ndarray:  # world (x, y) -> image (col, row); +x up, +y left
@@ -391,17 +386,18 @@ class CornRowTurnEnv(gym.Env):
                 [size / 2 - (xy[:, 1] - centre[1]) * scale, size / 2 - (xy[:, 0] - centre[0]) * scale]
             ).astype(np.int32)
 
-        lane = self._task.target_lane
-        x1 = f.lane_end_x(lane)
-        corners = px(np.array([[x1 - 2.0, f.row_y[lane] + 0.1], [x1, f.row_y[lane + 1] - 0.1]]))
-        overlay = img.copy()
-        cv2.rectangle(overlay, tuple(corners[0]), tuple(corners[1]), (255, 200, 0), -1)
-        img = cv2.addWeighted(overlay, 0.4, img, 0.6, 0)
-        radius = max(1, round(0.03 * scale))
-        for c, r in zip(
-            px(f.plants.xy), np.clip(f.plants.height * 0.02 * scale, radius, 3 * radius), strict=True
-        ):
-            cv2.circle(img, tuple(c), int(r), (40, 150, 40), -1)
+        if self.cameras:
+            fovy = self._world.model.vis.global_.fovy
+            distance = half / np.tan(np.deg2rad(fovy) / 2)
+            img = self._camera_rig().render_birdseye(self._world.model, self.data, centre, distance, size)
+            if img.shape[0] != size:
+                img = cv2.resize(img, (size, size), interpolation=cv2.INTER_LINEAR)
+            img = self._draw_plan(img, px, scale)
+        else:  # nothing under the robot moves: the map is drawn once an episode
+            if self._birdseye_plan is None or self._birdseye_plan.shape[0] != size:
+                soil = np.full((size, size, 3), SOIL_RGB, np.uint8)
+                self._birdseye_plan = self._draw_plan(soil, px, scale)
+            img = self._birdseye_plan.copy()
         cv2.polylines(img, [px(self.trajectory[:, :2])], False, (230, 40, 40), max(1, size // 200))
         if not self.cameras:  # the chassis box seen from above
             model, data = self._world.model, self._data
@@ -412,6 +408,22 @@ class CornRowTurnEnv(gym.Env):
         return img
 
     # -- internals ----------------------------------------------------------------------------------------
+
+    def _draw_plan(self, img: np.ndarray, px: Callable[[np.ndarray], np.ndarray], scale: float) -> np.ndarray:
+        """The target lane's end shaded and the plants as green dots on ``img`` (``px``: world (x, y) to
+        pixels, ``scale`` pixels a metre)."""
+        f, lane = self.field, self._task.target_lane
+        x1 = f.lane_end_x(lane)
+        corners = px(np.array([[x1 - 2.0, f.row_y[lane] + 0.1], [x1, f.row_y[lane + 1] - 0.1]]))
+        overlay = img.copy()
+        cv2.rectangle(overlay, tuple(corners[0]), tuple(corners[1]), (255, 200, 0), -1)
+        img = cv2.addWeighted(overlay, 0.4, img, 0.6, 0)
+        radius = max(1, round(0.03 * scale))
+        for c, r in zip(
+            px(f.plants.xy), np.clip(f.plants.height * 0.02 * scale, radius, 3 * radius), strict=True
+        ):
+            cv2.circle(img, tuple(c), int(r), (40, 150, 40), -1)
+        return img
 
     def _validated(self, action) -> np.ndarray:
         try:
