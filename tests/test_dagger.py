@@ -195,6 +195,8 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
             ]
         assert summary["rounds"][r]["episodes"] == 4 and len(summary["rounds"][r]["success_ci95"]) == 2
         assert list(summary["rounds"][r]["by_task"]) == codes
+        # A policy that reads no image is evaluated in camera-free envs stepped in lerobot-eval's process.
+        assert "async=False" in (out / f"eval/round_{r:02d}/2L/lerobot_eval.log").read_text()
     table = (out / "dagger.md").read_text()
     assert "| 1 |" in table and "| 2L | 2R | 3L | 3R |" in table
     again = _rowturn(argv)  # every stage is reused

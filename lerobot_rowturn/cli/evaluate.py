@@ -77,7 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--batch-size",
         type=int,
         default=2,
-        help="lerobot-eval's parallel envs; with --ray, a task's episodes",
+        help="lerobot-eval's envs (worker processes with cameras, stepped in its own process without);"
+        " with --ray, a task's episodes",
     )
     add_ray_argument(parser, "all this machine's")
     parser.add_argument("--device", default="cpu", help="policy device (cpu, cuda)")

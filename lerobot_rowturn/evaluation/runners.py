@@ -20,6 +20,7 @@ from typing import Any, Protocol
 
 from lerobot_rowturn.data.processes import end_with_parent
 from lerobot_rowturn.data.ray_tasks import run_ray_tasks
+from lerobot_rowturn.envs.cameras import NO_CAMERAS
 from lerobot_rowturn.experts.registry import EXPERTS, ExpertOptions
 
 EPISODES_FILE = "episodes.jsonl"
@@ -130,6 +131,9 @@ def run_policy(evaluation: Evaluation, out: Path) -> list[dict[str, Any]]:
         *(f"--env.{k}={v}" for k, v in env_flags.items()),
         f"--eval.n_episodes={e.episodes}",
         f"--eval.batch_size={min(e.batch_size, e.episodes)}",
+        # Envs without cameras step in this process: worker start-up and pipes cost more than the physics
+        # (the same episodes; 20 of a state-only policy in 48 instead of 70 s, benchmarks/README.md).
+        f"--eval.use_async_envs={str(cfg.cameras != NO_CAMERAS).lower()}",
         f"--seed={e.seed}",
         f"--output_dir={out / 'lerobot_eval'}",
     ]
