@@ -32,7 +32,14 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
-from lerobot_rowturn.cli.stages import evaluate_tasks, last_checkpoint, lerobot_train, run_rowturn, stage
+from lerobot_rowturn.cli.stages import (
+    evaluate_tasks,
+    last_checkpoint,
+    lerobot_train,
+    run_rowturn,
+    stage,
+    task_grid,
+)
 from lerobot_rowturn.constants import DIRECTIONS, MAX_EPISODE_STEPS, RANDOM
 
 DEFAULT_SEED = 8_000_000
@@ -120,9 +127,8 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def tasks(args: argparse.Namespace) -> list[tuple[str, int]]:
-    """``(direction, rows_to_skip)`` of every task the options name, skip by skip."""
-    directions = DIRECTIONS if args.direction == RANDOM else (args.direction,)
-    return [(d, s) for s in args.rows_to_skip for d in directions]
+    """``(direction, rows_to_skip)`` of every task the options name (``random``: both directions)."""
+    return task_grid(DIRECTIONS if args.direction == RANDOM else (args.direction,), args.rows_to_skip)
 
 
 def rollout_settings(args: argparse.Namespace, checkpoint: Path, beta: float) -> dict[str, Any]:

@@ -35,6 +35,7 @@ from lerobot_rowturn.cli.stages import (
     run_rowturn,
     stage,
     task_code,
+    task_grid,
     write_report,
 )
 from lerobot_rowturn.constants import CAMERAS, DIRECTIONS, IMAGE_SIZE, MAX_EPISODE_STEPS, OBS_IMAGES, RANDOM
@@ -59,8 +60,8 @@ class Recipe:
 
     @property
     def tasks(self) -> list[tuple[str, int]]:
-        """``(direction, rows_to_skip)`` of every task, skip by skip."""
-        return [(d, s) for s in self.rows_to_skip for d in self.directions]
+        """``(direction, rows_to_skip)`` of every task."""
+        return task_grid(self.directions, self.rows_to_skip)
 
     def collect_task_argv(self) -> list[str]:
         """``rowturn collect``'s task flags: the recipe's tasks drawn per episode."""

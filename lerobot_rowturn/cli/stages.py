@@ -18,7 +18,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -79,6 +79,11 @@ def run_rowturn(name: str, argv: list[str]) -> dict[str, Any]:
     add_stage(parser.add_subparsers(dest="stage", required=True), name)
     args = parser.parse_args([name, *argv])
     return {**args._run(args), "command": shlex.join(["rowturn", name, *argv])}
+
+
+def task_grid(directions: Sequence[str], rows_to_skip: Sequence[int]) -> list[tuple[str, int]]:
+    """``(direction, rows_to_skip)`` of every direction with every rows-to-skip, skip by skip."""
+    return [(d, s) for s in rows_to_skip for d in directions]
 
 
 def task_code(direction: str, rows_to_skip: int) -> str:
