@@ -5,9 +5,9 @@ Data loading: the same recorded frames at the preset's image size as a LeRobotDa
 ``use_videos=False``); ms per training sample with the preset's delta timestamps (every camera at every
 observation step, the action chunk). Model, on random batches of the preset's batch size: the shared
 ResNet-18 over every camera image (forward and backward), the U-Net on its conditioning (forward and
-backward), the optimizer step, and a whole update; then the whole update with 96x128 images, with two
-observation steps, and with one encoder per camera, each a single change from the preset. One process,
-side by side; torch uses the threads it is given (``OMP_NUM_THREADS``).
+backward), the optimizer step, and a whole update; then the whole update with 96x128 and with 48x64
+images, with batch 32, with two observation steps and with one encoder per camera, each a single change
+from the preset. One process, side by side; torch uses the threads it is given (``OMP_NUM_THREADS``).
 
     MUJOCO_GL=egl HF_HUB_OFFLINE=1 python -m benchmarks.bench_train_step [--preset cpu-vision]
 """
@@ -179,8 +179,10 @@ def loading(config: dict[str, Any], tmp: Path, episodes: int, frames: int) -> di
 
 
 def _variant(config: dict[str, Any], **change: Any) -> dict[str, Any]:
-    """``config`` with one change: ``image_size`` (all cameras), or policy fields."""
+    """``config`` with one change: ``image_size`` (all cameras), ``batch_size``, or policy fields."""
     out = copy.deepcopy(config)
+    if batch_size := change.pop("batch_size", None):
+        out["batch_size"] = batch_size
     if size := change.pop("image_size", None):
         for f in out["policy"]["input_features"].values():
             if f["type"] == "VISUAL":
@@ -213,6 +215,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     variants = {
         "images_96x128": {"image_size": (96, 128)},
+        "images_48x64": {"image_size": (48, 64)},
+        "batch_32": {"batch_size": 32},
         "two_observation_steps": {"n_obs_steps": 2, "drop_n_last_frames": 7},
         "encoder_per_camera": {"use_separate_rgb_encoder_per_camera": True},
     }
