@@ -6,7 +6,7 @@ Data loading: the same recorded frames at the preset's image size as a LeRobotDa
 observation step, the action chunk). Model, on random batches of the preset's batch size: the shared
 ResNet-18 over every camera image (forward and backward), the U-Net on its conditioning (forward and
 backward), the optimizer step, and a whole update; then the whole update with 96x128 and with 36x48
-images, with batch 24, with two observation steps and with one encoder per camera, each a single change
+images, with batch 32, with two observation steps and with one encoder per camera, each a single change
 from the preset. One process, side by side; torch uses the threads it is given (``OMP_NUM_THREADS``).
 
     MUJOCO_GL=egl HF_HUB_OFFLINE=1 python -m benchmarks.bench_train_step [--preset cpu-vision]
@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     variants = {
         "images_96x128": {"image_size": (96, 128)},
         "images_36x48": {"image_size": (36, 48)},
-        "batch_24": {"batch_size": 24},
+        "batch_32": {"batch_size": 32},
         "two_observation_steps": {"n_obs_steps": 2, "drop_n_last_frames": 7},
         "encoder_per_camera": {"use_separate_rgb_encoder_per_camera": True},
     }
