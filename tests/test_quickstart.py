@@ -9,9 +9,12 @@ from helpers import venv_script
 
 from lerobot_rowturn.cli import build_parser, main
 from lerobot_rowturn.cli.evaluate import _env_config
-from lerobot_rowturn.cli.quickstart import train_command
+from lerobot_rowturn.cli.quickstart import POLICY, train_command
+from lerobot_rowturn.plugin.config import policy_config_path
 
-SMALL = ["--mpc-episodes", "2", "--teleop-episodes", "1", "--train-steps", "2", "--eval-episodes", "1"]
+SMALL = ["--mpc-episodes", "2", "--start-episodes", "1", "--teleop-episodes", "1", "--train-steps", "2"]
+SMALL += ["--eval-episodes", "1"]
+DATASETS = ("dataset", "dataset_state")
 
 
 @pytest.mark.slow
@@ -33,11 +36,17 @@ def test_quickstart_runs_every_stage_and_reuses_them(tmp_path, capsys):
         and "CornRowTurn-v0: expert mpc" in report
         and "lerobot-train --config_path=" in report
     )
+    full_steps = json.loads(policy_config_path(POLICY).read_text())["steps"]
+    assert f"`rowturn recipe --config {POLICY}`) trains {full_steps} steps" in report
     for path in ("dataset/README.md", "eval_policy/birdseye.png", "eval_mpc/metrics.json", "rollout.mp4"):
         assert (out / path).is_file(), path
+    shown, trained = (json.loads((out / d / "meta" / "info.json").read_text())["features"] for d in DATASETS)
+    cameras = {f"observation.images.{c}" for c in ("front", "left", "right")}
+    assert cameras <= set(shown) and not cameras & set(trained), "cameras belong to the shown dataset only"
+    assert "observation.environment_state" in shown and "observation.environment_state" in trained
     as_run = report.split("Quickstart commands, as run:")[1].split("```")[1].splitlines()[1:]
-    assert [shlex.split(line)[0] for line in as_run] == ["rowturn"] * 3 + ["lerobot-train"] + ["rowturn"] * 2
-    assert as_run[3].startswith("lerobot-train --config_path=")
+    assert [shlex.split(line)[0] for line in as_run] == ["rowturn"] * 5 + ["lerobot-train"] + ["rowturn"] * 2
+    assert as_run[5].startswith("lerobot-train --config_path=") and "cpu-turn.json" in as_run[5]
     stamp = (out / "stages" / "train.json").stat().st_mtime
     assert main(["quickstart", "--out", str(out), *SMALL]) == 0
     assert (out / "stages" / "train.json").stat().st_mtime == stamp, "a finished stage was redone"
