@@ -102,6 +102,7 @@ def _report(out: Path, stages: dict[str, dict[str, Any]]) -> Path:
         video="rollout.mp4" if video else None,
         policy=POLICY,
         full_steps=_policy_config()["steps"],
+        start_clip_steps=START_CLIP_STEPS,
         paper_config=policy_config_path("paper"),
     )
 
