@@ -34,10 +34,15 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
         *("--save-freq", "1", "--eval-freq", "2", "--eval-episodes", "1", "--eval-episode-length", "12"),
         *("--workers", "1"),
     ]
+    dagger = recipe == "cpu-goal"  # one DAgger round on top, over the four tasks
+    if dagger:
+        argv += ["--dagger-rounds", "1", "--dagger-episodes", "2", "--dagger-steps", "2"]
     summary = _recipe(argv)
     tasks = RECIPES[recipe].tasks
     codes = [task_code(*task) for task in tasks]
-    assert summary["steps"] == 3 and summary["episodes"] == len(tasks)  # one episode per task
+    assert summary["steps"] == 3 + 2 * dagger and summary["episodes"] == len(tasks)  # one per task
+    assert list(summary["success_ci95_by_task"]) == codes
+    assert all(len(ci) == 2 for ci in summary["success_ci95_by_task"].values())
     assert summary["success_by_initial_condition"].keys() <= {"in_row", "row_end"}
     assert list(summary["success_by_task"]) == list(summary["mpc_success_by_task"]) == codes
     train_config = json.loads(
@@ -93,6 +98,22 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
         assert compared["episodes"] == len(tasks) and set(compared["arms"]) == {"policy", "mpc"}
         assert "| " + " | ".join(codes) + " |" in table.read_text()
     assert (out / "learning_curve.png").stat().st_size > 10_000
+    trained = str(out / "train/checkpoints/last/pretrained_model")
+    if dagger:  # the JSON line is the DAgger policy's, evaluated on the recipe's held-out seeds
+        assert summary["trained"]["checkpoint"] == trained and summary["trained"]["steps"] == 3
+        assert summary["checkpoint"] == str(
+            (out / "dagger/train/round_01/checkpoints/last").resolve() / "pretrained_model"
+        )
+        assert [r["round"] for r in summary["dagger_rounds"]] == [0, 1]
+        assert len(list((out / "dagger/raw/round_01").glob("dagger-*"))) == 2
+        for code in codes:
+            records = [
+                json.loads(line) for line in (out / "dagger/eval/round_01" / code / "episodes.jsonl").open()
+            ]
+            assert [r["seed"] for r in records] == [RECIPES[recipe].eval_seed]
+        assert "## DAgger with the privileged MPC" in report and "| 1 |" in report.split("DAgger rounds")[1]
+    else:
+        assert summary["checkpoint"] == trained and "trained" not in summary
     again = _recipe(argv)  # every stage is reused
     assert again["success_rate"] == summary["success_rate"] and again["minutes"] < 0.5
 

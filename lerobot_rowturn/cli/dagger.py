@@ -44,7 +44,7 @@ from lerobot_rowturn.constants import DIRECTIONS, MAX_EPISODE_STEPS, RANDOM
 
 DEFAULT_SEED = 8_000_000
 """First rollout seed: clear of `recipe.TRAIN_SEEDS` and of the recipes' held-out seeds."""
-ROUND_FIELDS = ("round", "success_rate", "success_ci95", "episodes", "by_task")
+ROUND_FIELDS = ("round", "success_rate", "success_ci95", "episodes", "by_task", "by_initial_condition")
 """What the printed summary gives of each round (``dagger.json`` has the whole row)."""
 DEFAULT_EVAL_SEED = 5_000_000
 """The ``cpu-turn`` recipe's held-out seeds, so that round 0 can be read beside its learning curve."""
@@ -299,6 +299,10 @@ def _copy_dataset(source: Path, dataset: Path) -> dict[str, Any]:
     return {"source": str(source), "root": str(dataset), "episodes": _dataset_episodes(dataset)}
 
 
+def _success(summary: dict[str, Any]) -> dict[str, Any]:
+    return {k: summary[k] for k in ("successes", "episodes", "success_rate", "success_ci95")}
+
+
 def _row(r: int, checkpoint: Path, metrics: dict[str, Any], **extra: Any) -> dict[str, Any]:
     overall = metrics["overall"]
     return {
@@ -307,7 +311,8 @@ def _row(r: int, checkpoint: Path, metrics: dict[str, Any], **extra: Any) -> dic
         "success_rate": overall["success_rate"],
         "success_ci95": overall["success_ci95"],
         "episodes": overall["episodes"],
-        "by_task": {code: f"{s['successes']}/{s['episodes']}" for code, s in metrics["by_task"].items()},
+        "by_task": {code: _success(s) for code, s in metrics["by_task"].items()},
+        "by_initial_condition": {k: _success(s) for k, s in metrics["by"]["initial_condition"].items()},
         **extra,
     }
 
@@ -327,7 +332,7 @@ def table_markdown(rows: list[dict[str, Any]], eval_seed: int) -> str:
         rollout = f"{row['rollouts']} ({row['rollout_success_rate']:.0%})" if "rollouts" in row else "-"
         lines.append(
             f"| {row['round']} | {row['success_rate']:.0%} of {row['episodes']} | [{lo:.2f}, {hi:.2f}] |"
-            + "".join(f" {row['by_task'][c]} |" for c in codes)
+            + "".join(f" {row['by_task'][c]['successes']}/{row['by_task'][c]['episodes']} |" for c in codes)
             + f" {rollout} | {row['dataset_episodes']} | `{row['checkpoint']}` |"
         )
     return "\n".join(lines) + "\n"

@@ -13,8 +13,10 @@ policy that reads no image), one LeRobotDataset (the recipe's environment state 
 labels), the config's policy trained by stock ``lerobot-train`` (its env at the same lidar level) with a
 checkpoint every ``--save-freq`` steps, every checkpoint and the MPC evaluated by ``rowturn eval`` on the
 same held-out seeds at that level, for each task (``eval/<step>/<task>``, e.g. ``2L``: turn left, skip one
-row, where a recipe has several), and ``REPORT.md`` with the learning curve (``learning_curve.png``), the
-success per task and initial condition and the final policy's per-phase errors.
+row, where a recipe has several), with ``--dagger-rounds`` DAgger rounds with the privileged MPC from the
+trained policy (``rowturn dagger`` into ``dagger/``, evaluated on the same seeds), and ``REPORT.md`` with
+the learning curve (``learning_curve.png``), the success per task and initial condition, the final
+policy's per-phase errors and the DAgger rounds.
 """
 
 from __future__ import annotations
@@ -63,8 +65,9 @@ class Recipe:
         """``(direction, rows_to_skip)`` of every task."""
         return task_grid(self.directions, self.rows_to_skip)
 
-    def collect_task_argv(self) -> list[str]:
-        """``rowturn collect``'s task flags: the recipe's tasks drawn per episode."""
+    def task_argv(self) -> list[str]:
+        """The task flags of ``rowturn collect`` and ``rowturn dagger``: the recipe's tasks, drawn per
+        episode."""
         direction = self.directions[0] if len(self.directions) == 1 else RANDOM
         return ["--direction", direction, "--rows-to-skip", ",".join(map(str, self.rows_to_skip))]
 
@@ -82,6 +85,8 @@ RECIPES = {
 """The bundled recipes by policy config name."""
 
 
+DAGGER_EPISODES_PER_TASK = 20
+"""Default DAgger rollouts per round and task of the recipe."""
 START_CLIP_STEPS = 30
 """Length of a start clip (3 s at 10 Hz): the departure from rest, which full episodes hold once each."""
 
@@ -124,6 +129,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=MAX_EPISODE_STEPS,
         help="evaluation steps before the time limit",
+    )
+    parser.add_argument(
+        "--dagger-rounds",
+        type=int,
+        default=0,
+        help="after training, DAgger rounds with the privileged MPC (`rowturn dagger` into --out/dagger: the"
+        " policy drives the recipe's tasks, the MPC labels, the grown dataset fine-tunes it); the final JSON"
+        " line is then the last round's policy's, on the same held-out seeds (0: none)",
+    )
+    parser.add_argument(
+        "--dagger-episodes",
+        type=int,
+        help=f"policy rollouts per DAgger round (default: {DAGGER_EPISODES_PER_TASK} per task)",
+    )
+    parser.add_argument(
+        "--dagger-steps", type=int, default=2000, help="fine-tuning steps of each DAgger round"
     )
     options.add_lidar_clutter_argument(
         parser,
@@ -171,7 +192,7 @@ def collect_argvs(args: argparse.Namespace, config: dict[str, Any]) -> dict[str,
         ("teleop", "synthetic-teleop", []),
         ("starts", "mpc", ["--max-steps", str(START_CLIP_STEPS)]),
     )
-    task = RECIPES[args.config].collect_task_argv()
+    task = RECIPES[args.config].task_argv()
     return {
         name: [
             *("--expert", expert, "--episodes", str(n), "--seed", str(TRAIN_SEEDS[name])),
@@ -209,6 +230,19 @@ def eval_argv(args: argparse.Namespace, config: dict[str, Any]) -> list[str]:
     return [*argv, "--demos", str(args.out / "raw" / next(iter(collect_argvs(args, config))))]
 
 
+def dagger_argv(args: argparse.Namespace, config: dict[str, Any], checkpoint: str, repo_id: str) -> list[str]:
+    """``rowturn dagger`` from the trained ``checkpoint`` on the recipe's dataset, tasks, held-out seeds and
+    re-planning rate."""
+    recipe = RECIPES[args.config]
+    argv = ["--policy.path", checkpoint, "--dataset-root", str(args.out / "dataset"), "--repo-id", repo_id]
+    argv += ["--out", str(args.out / "dagger"), "--rounds", str(args.dagger_rounds)]
+    argv += ["--episodes-per-round", str(args.dagger_episodes), "--train-steps", str(args.dagger_steps)]
+    argv += ["--eval-episodes", str(args.eval_episodes), "--eval-seed", str(args.eval_seed)]
+    argv += ["--max-steps", str(args.eval_episode_length), "--initial-condition", RANDOM]
+    argv += [*recipe.task_argv(), "--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
+    return [*argv, "--workers", str(args.workers), "--device", args.device]
+
+
 def _check(args: argparse.Namespace) -> None:
     recipe = RECIPES[args.config]
     if args.eval_seed is None:
@@ -228,6 +262,10 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--eval-episodes must be >= 1")
     if any(v is not None and v < 1 for v in (args.steps, args.save_freq, args.eval_freq)):
         raise ValueError("--steps, --save-freq and --eval-freq must be >= 1")
+    if args.dagger_rounds < 0:
+        raise ValueError("--dagger-rounds must be >= 0")
+    if args.dagger_episodes is None:
+        args.dagger_episodes = DAGGER_EPISODES_PER_TASK * len(recipe.tasks)
 
 
 def _checkpoints(run_dir: Path, every: int | None) -> dict[int, Path]:
@@ -270,6 +308,7 @@ def _report(
         curve=curve,
         final=final,
         final_metrics=(out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
+        dagger_table=(out / "dagger" / "dagger.md").read_text() if "dagger" in stages else None,
         mpc_metrics=(out / "eval" / "mpc" / "metrics.md").read_text(),
     )
 
@@ -333,19 +372,48 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         curve, {"policy": final["overall"], "MPC": mpc["overall"]}, out / "learning_curve.png"
     )
     (out / "learning_curve.json").write_text(json.dumps(curve, indent=2) + "\n")
+    policy = {
+        "checkpoint": stages["train"]["checkpoint"],
+        **_success(final["overall"], final["by"], final["by_task"]),
+        "episodes": final["episodes"],
+        "steps": final["step"],
+    }
+    if args.dagger_rounds:
+        argv = dagger_argv(args, config, policy["checkpoint"], repo_id)
+        # Not a stage of its own: `rowturn dagger` reuses its finished rounds, and goes on with more.
+        stages["dagger"] = run_rowturn("dagger", argv)
+        last = stages["dagger"]["rounds"][-1]
+        overall = {k: last[k] for k in ("success_rate", "success_ci95")}
+        policy = {
+            "checkpoint": stages["dagger"]["final_checkpoint"],
+            **_success(overall, last["by_initial_condition"], last["by_task"]),
+            "episodes": last["episodes"],
+            "steps": policy["steps"] + args.dagger_rounds * args.dagger_steps,
+            "trained": policy,
+            "dagger_rounds": [
+                {k: r[k] for k in ("round", "success_rate", "success_ci95")}
+                for r in stages["dagger"]["rounds"]
+            ],
+        }
     report = _report(out, stages, curve, config, args)
     return {
         "config": args.config,
         "lidar_clutter": _lidar_clutter(args, config),
         "report": str(report),
-        "checkpoint": stages["train"]["checkpoint"],
-        "success_rate": final["overall"]["success_rate"],
-        "success_ci95": final["overall"]["success_ci95"],
-        "success_by_initial_condition": {k: v["success_rate"] for k, v in final["by"].items()},
-        "success_by_task": {k: v["success_rate"] for k, v in final["by_task"].items()},
+        **policy,
         "mpc_success_rate": mpc["overall"]["success_rate"],
         "mpc_success_by_task": {k: v["success_rate"] for k, v in mpc["by_task"].items()},
-        "episodes": final["episodes"],
-        "steps": final["step"],
         "minutes": round((time.perf_counter() - start) / 60, 2),
+    }
+
+
+def _success(overall: dict[str, Any], by: dict[str, Any], by_task: dict[str, Any]) -> dict[str, Any]:
+    """A policy's held-out success in the JSON line: overall, by initial condition and by task, each task
+    with its interval."""
+    return {
+        "success_rate": overall["success_rate"],
+        "success_ci95": overall["success_ci95"],
+        "success_by_initial_condition": {k: v["success_rate"] for k, v in by.items()},
+        "success_by_task": {k: v["success_rate"] for k, v in by_task.items()},
+        "success_ci95_by_task": {k: v["success_ci95"] for k, v in by_task.items()},
     }
