@@ -183,6 +183,15 @@ def _init_worker(settings: dict[str, Any], out: Path) -> None:
     _worker.update(settings=settings, out=out, env=CornRowTurnEnv(**settings["env"]), learner=learner)
 
 
+def _init_pool_worker(settings: dict[str, Any], out: Path) -> None:
+    """A pooled worker: one torch thread, since the workers share the cores (with torch's default, a thread
+    a core in each worker, 6 rollouts on 2 workers took 29 s against 13 s on two quiet cores)."""
+    import torch
+
+    torch.set_num_threads(1)
+    _init_worker(settings, out)
+
+
 def _rollout_one(seed: int) -> dict[str, Any]:
     from lerobot_rowturn.data.recording import run_episode
     from lerobot_rowturn.experts.dagger import SOURCE, DaggerLabeller
@@ -238,7 +247,7 @@ def rollouts(settings: dict[str, Any], seeds: list[int], out: Path, workers: int
             _worker.pop("env").close()
             _worker.clear()
     elif todo:
-        with worker_pool(min(workers, len(todo)), _init_worker, (settings, out)) as pool:
+        with worker_pool(min(workers, len(todo)), _init_pool_worker, (settings, out)) as pool:
             for future in as_completed([pool.submit(_rollout_one, s) for s in todo]):
                 result = future.result()
                 outcomes[result["seed"]] = result
