@@ -1,0 +1,81 @@
+"""How much of the robot's lateral offset in its start lane the 18 lidar sectors tell, clean and realistic.
+
+Drives ``in_row`` starts of seeded fields along the start row with a slow weave (so the offset varies), and
+at every step casts the realistic scan and the clean one from the same pose. Each scan is reduced to its
+sectors by the state's rule (each sector's nearest return) and by a low percentile and the median of each
+sector's beams. A ridge regression from the sectors (clipped at 3 m) to the true offset, fitted on three
+quarters of the fields, is scored by R^2 on the other quarter.
+
+    python tools/lidar_information.py [--fields 24]
+"""
+
+import argparse
+import json
+
+import numpy as np
+
+from lerobot_rowturn.sim.env import CornRowTurnEnv
+from lerobot_rowturn.sim.lidar import BEAMS_PER_SECTOR, LIDAR_SECTORS, Lidar
+
+FIRST_SEED = 900_000
+REDUCTIONS = {
+    "clean, nearest": ("clean", lambda beams: beams.min(axis=1)),
+    "realistic, nearest (the state's)": ("realistic", lambda beams: beams.min(axis=1)),
+    "realistic, 25th percentile": ("realistic", lambda beams: np.percentile(beams, 25, axis=1)),
+    "realistic, median": ("realistic", lambda beams: np.median(beams, axis=1)),
+}
+
+
+def _held_out_r2(x: np.ndarray, y: np.ndarray, test: np.ndarray) -> float:
+    x = np.hstack([np.clip(x, 0.0, 3.0), np.ones((len(x), 1))])
+    a = x[~test]
+    w = np.linalg.solve(a.T @ a + 1e-2 * np.eye(a.shape[1]), a.T @ y[~test])
+    residual = y[test] - x[test] @ w
+    return float(1 - (residual**2).mean() / y[test].var())
+
+
+def main(fields: int) -> dict[str, float]:
+    sectors: dict[str, list[np.ndarray]] = {name: [] for name in REDUCTIONS}
+    offsets, field_ids = [], []
+    for k in range(fields):
+        env = CornRowTurnEnv(
+            cameras="none",
+            state_features=("velocity", "lidar"),
+            lidar_clutter="realistic",
+            initial_condition="in_row",
+            init_noise_scale=2.0,
+        )
+        _, info = env.reset(seed=FIRST_SEED + k)
+        world, task = env.world, env.task
+        assert world is not None and task is not None and env.data is not None  # set by reset
+        model, data = world.model, env.data
+        lidars = {"realistic": env.lidar, "clean": Lidar(model, "clean")}
+        rng = np.random.default_rng(k)
+        for t in range(200):
+            if info["phase"] != "start_row":
+                break
+            beams = {
+                level: lidar.measure(model, data, rng).reshape(LIDAR_SECTORS, BEAMS_PER_SECTOR)
+                for level, lidar in lidars.items()
+                if lidar is not None
+            }
+            for name, (level, reduce) in REDUCTIONS.items():
+                sectors[name].append(reduce(beams[level]))
+            offsets.append(info["pose"][1] - env.field.lane_y[task.start_lane])
+            field_ids.append(k)
+            _, _, terminated, truncated, info = env.step(np.array([0.5, 0.6 * np.sin(t / 6.0 + k)]))
+            if terminated or truncated:
+                break
+        env.close()
+    y, test = np.array(offsets), np.array(field_ids) % 4 == 0
+    result = {name: round(_held_out_r2(np.array(x), y, test), 2) for name, x in sectors.items()}
+    print(json.dumps({"samples": len(y), "offset_std_m": round(float(y.std()), 3), "held_out_r2": result}))
+    return result
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--fields", type=int, default=24, help="seeded fields, one start-row drive each")
+    main(parser.parse_args().fields)
