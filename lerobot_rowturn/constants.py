@@ -26,7 +26,7 @@ RANDOM_ALIASES = (RANDOM, "both")
 LIDAR_FOV_DEG = 270
 """The 2-D lidar's field of view (degrees), centred on the robot's forward axis."""
 LIDAR_SECTORS = 18
-"""Equal sectors of the lidar scan, right to left, each giving its nearest return to the state."""
+"""Equal sectors of the lidar scan, right to left, each reduced to one value of the state."""
 LIDAR_RANGE = 10.0
 """The lidar's largest range (m, the UST-10LX's): a sector without a return reads this."""
 STATE_FEATURES: dict[str, tuple[str, ...]] = {
@@ -34,12 +34,17 @@ STATE_FEATURES: dict[str, tuple[str, ...]] = {
     "heading": ("heading",),
     "displacement": ("dx", "dy"),
     "lidar": tuple(f"lidar{i}" for i in range(LIDAR_SECTORS)),
+    "lidar_median": tuple(f"lidar_median{i}" for i in range(LIDAR_SECTORS)),
     "goal": ("turn_sign", "rows_to_skip"),
 }
 """What a robot's state (the env's ``agent_pos``, a dataset's ``observation.state``) can hold, in this
 order, and the names of its entries: measured ``[v, omega]``, IMU heading relative to the start row,
-odometry displacement in the start row's frame, the 2-D lidar's nearest return per sector, the task
+odometry displacement in the start row's frame, the 2-D lidar's sectors (`LIDAR_FEATURES`), the task
 (`sim.env` says how the env measures them, `data.bags` how a real robot's logs give them)."""
+LIDAR_FEATURES = {"lidar": "nearest", "lidar_median": "median"}
+"""The state features of the 2-D lidar's scan and how each reduces a sector's beams to one value: the
+nearest return, the usual way to shrink a scan for a learner (a single beam sees through the gaps between
+stalks, and one leaf or weed in a sector sets it), or the median return, robust to a few (docs/lidar.md)."""
 PAPER_STATE = ("velocity",)
 """The paper's state, of `STATE_FEATURES`: the measured body ``[v, omega]``; the default everywhere."""
 SOURCE_MPC = "mpc"

@@ -511,24 +511,35 @@ def test_cli_then_convert_with_simulated_episodes(tmp_path: Path, capsys) -> Non
 def test_a_laser_scan_becomes_the_simulated_lidars_sectors(tmp_path: Path) -> None:
     bag = tmp_path / "scan.bag"
     log = write_bag(bag, lidar=True)
-    features = ["velocity", "lidar"]
+    features = ["velocity", "lidar", "lidar_median"]
     mapping = _mapping(topics__lidar=LIDAR, state__features=features)
     import_bags([bag], mapping, tmp_path / "raw", progress=False)
     ep = read_episode(list_episodes(tmp_path / "raw")[0])
     exp = _expected(log, 0.4, 2.0)
-    assert ep.meta["state_names"] == ["v", "omega", *(f"lidar{i}" for i in range(LIDAR_SECTORS))]
+    assert ep.meta["state_names"] == [
+        *("v", "omega"),
+        *(f"lidar{i}" for i in range(LIDAR_SECTORS)),
+        *(f"lidar_median{i}" for i in range(LIDAR_SECTORS)),
+    ]
     assert ep.meta["topics"]["lidar"] == LIDAR and ep.num_frames == len(exp["ticks"])
     stamps = np.asarray(log.stamps[LIDAR])
     for k, tick in enumerate(exp["ticks"]):
         angles, ranges, valid = log.values[LIDAR][int(np.argmin(np.abs(stamps - tick)))]
-        want = np.full(LIDAR_SECTORS, LIDAR_RANGE)  # by hand: each sector's nearest valid return
+        # By hand: each sector's nearest valid return, and its median return with an invalid beam
+        # reading LIDAR_RANGE (as a simulated beam without a return does).
+        nearest, median = np.full(LIDAR_SECTORS, LIDAR_RANGE), np.full(LIDAR_SECTORS, LIDAR_RANGE)
         for sector in range(LIDAR_SECTORS):
             lo, hi = np.deg2rad(-135 + 15 * sector), np.deg2rad(-120 + 15 * sector)
-            inside = valid & (angles >= lo) & (angles < hi)
-            if inside.any():
-                want[sector] = min(ranges[inside].min(), LIDAR_RANGE)
-        np.testing.assert_allclose(ep.steps["state"][k, 2:], want, rtol=1e-6)
-        assert want[LIDAR_SECTORS // 2] == LIDAR_RANGE  # ahead: only returns beyond range_max
+            inside = (angles >= lo) & (angles < hi)
+            if (inside & valid).any():
+                nearest[sector] = min(ranges[inside & valid].min(), LIDAR_RANGE)
+                median[sector] = np.median(
+                    np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)[inside]
+                )
+        state = ep.steps["state"][k]
+        np.testing.assert_allclose(state[2 : 2 + LIDAR_SECTORS], nearest, rtol=1e-6)
+        np.testing.assert_allclose(state[2 + LIDAR_SECTORS :], median, rtol=1e-6)
+        assert nearest[LIDAR_SECTORS // 2] == LIDAR_RANGE  # ahead: only returns beyond range_max
 
     with pytest.raises(ValueError, match="'lidar' needs the lidar topic"):
         _mapping(state__features=features)

@@ -6,7 +6,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS, STATE_FEATURES
+from lerobot_rowturn.constants import (
+    LIDAR_FEATURES,
+    LIDAR_FOV_DEG,
+    LIDAR_RANGE,
+    LIDAR_SECTORS,
+    STATE_FEATURES,
+)
 from lerobot_rowturn.data.bags import lidar_sectors
 from lerobot_rowturn.sim.env import CornRowTurnEnv
 from lerobot_rowturn.sim.lidar import (
@@ -20,6 +26,7 @@ from lerobot_rowturn.sim.lidar import (
     SPURIOUS,
     Lidar,
     LidarClutter,
+    reduce_sectors,
 )
 from lerobot_rowturn.sim.world import STALK_COLLIDER_HEIGHT
 
@@ -104,8 +111,36 @@ def test_a_real_scans_reduction_matches_the_simulated_one() -> None:
     half = np.deg2rad(LIDAR_FOV_DEG) / 2
     angles = -half + (np.arange(LIDAR_BEAMS) + 0.5) * (2 * half / LIDAR_BEAMS)
     ranges = np.random.default_rng(0).uniform(0.1, 12.0, LIDAR_BEAMS)
-    sim = np.minimum(ranges, LIDAR_RANGE).reshape(LIDAR_SECTORS, BEAMS_PER_SECTOR).min(axis=1)
-    np.testing.assert_array_equal(lidar_sectors(angles, ranges, np.ones(LIDAR_BEAMS, bool)), sim)
+    valid = np.random.default_rng(1).uniform(size=LIDAR_BEAMS) > 0.2
+    valid[: 2 * BEAMS_PER_SECTOR] = False  # the two rightmost sectors return nothing
+    # The simulator's beams: a beam without a return reads LIDAR_RANGE.
+    sim_beams = np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)
+    for feature in LIDAR_FEATURES:
+        real = lidar_sectors(angles, ranges, valid, feature)
+        np.testing.assert_array_equal(real, reduce_sectors(sim_beams, feature))
+        assert np.all(real[:2] == LIDAR_RANGE)
+    nearest, median = (reduce_sectors(sim_beams, f) for f in ("lidar", "lidar_median"))
+    assert np.all(nearest <= median) and np.any(nearest < median)
+
+
+def test_the_median_feature_reads_the_same_scan_and_shrugs_off_a_leaf() -> None:
+    """``lidar_median`` comes from the scan ``lidar`` does, so asking for it draws nothing more from the
+    env's generator; a few short returns in a sector (a leaf, a weed) set its nearest return, not its
+    median."""
+    kwargs = {"cameras": "none", "initial_condition": "in_row", "lidar_clutter": "realistic"}
+    both = CornRowTurnEnv(state_features=("velocity", "lidar", "lidar_median"), **kwargs)
+    nearest_only = CornRowTurnEnv(state_features=("velocity", "lidar"), **kwargs)
+    assert both.state_names[2 + LIDAR_SECTORS :] == list(STATE_FEATURES["lidar_median"])
+    states = []
+    for env in (both, nearest_only):
+        env.reset(seed=11)
+        states.append(np.stack([env.step([0.4, 0.1])[0]["agent_pos"] for _ in range(30)]))
+    lidar, median = states[0][:, 2 : 2 + LIDAR_SECTORS], states[0][:, 2 + LIDAR_SECTORS :]
+    np.testing.assert_array_equal(lidar, states[1][:, 2:])
+    assert np.all(lidar <= median) and np.all((median >= 0) & (median <= LIDAR_RANGE))
+    beams = np.full(LIDAR_BEAMS, 2.0)
+    beams[3:6] = 0.3  # three of a sector's 15 beams meet a leaf
+    assert reduce_sectors(beams, "lidar")[0] == 0.3 and reduce_sectors(beams, "lidar_median")[0] == 2.0
 
 
 # -- levels of realism (`lidar.LIDAR_CLUTTER`, docs/lidar.md) -------------------------------------------
@@ -149,7 +184,8 @@ def test_the_clean_level_is_the_default_and_unchanged() -> None:
             model, data = default.world.model, default.data
             r1, r2 = np.random.default_rng(k), np.random.default_rng(k)
             np.testing.assert_array_equal(
-                default.lidar.sectors(model, data, r1), _old_sectors(default.lidar, model, data, r2)
+                default.lidar.sectors(model, data, r1, ("lidar",))["lidar"],
+                _old_sectors(default.lidar, model, data, r2),
             )
             assert r1.bit_generator.state == r2.bit_generator.state
 
@@ -318,7 +354,7 @@ def test_the_stages_take_the_level(tmp_path) -> None:
     from lerobot_rowturn.cli import build_parser
     from lerobot_rowturn.cli.evaluate import _env_config
     from lerobot_rowturn.cli.options import env_kwargs
-    from lerobot_rowturn.cli.recipe import _check, _recipe_config, collect_argvs, eval_argv, train_flags
+    from lerobot_rowturn.cli.recipe import _check, collect_argvs, eval_argv, recipe_config, train_flags
 
     parse = build_parser().parse_args
     assert env_kwargs(parse(["collect", "--out", str(tmp_path)]))["lidar_clutter"] == DEFAULT_LIDAR_CLUTTER
@@ -341,7 +377,7 @@ def test_the_stages_take_the_level(tmp_path) -> None:
     args.lidar_clutter = "clean"
     assert _env_config(args, None).lidar_clutter == "clean"
 
-    config = _recipe_config("cpu-turn")
+    config = recipe_config(parse(["recipe", "--out", str(tmp_path)]))
     for given, level in ((None, config["env"].get("lidar_clutter", "clean")), ("realistic", "realistic")):
         argv = ["recipe", "--config", "cpu-turn", "--out", str(tmp_path / "recipe")]
         args = parse(argv if given is None else [*argv, "--lidar-clutter", given])
@@ -354,3 +390,27 @@ def test_the_stages_take_the_level(tmp_path) -> None:
         assert f"--env.lidar_clutter={level}" in train_flags(args, config, "local/x", tmp_path)
         evaluate = eval_argv(args, config)
         assert parse(["eval", "--expert=mpc", *evaluate, "--out", str(tmp_path)]).lidar_clutter == level
+
+
+def test_the_recipe_swaps_its_lidar_feature(tmp_path) -> None:
+    pytest.importorskip("lerobot")
+    from lerobot_rowturn.cli import build_parser
+    from lerobot_rowturn.cli.recipe import _check, collect_argvs, recipe_config, train_flags
+
+    parse = build_parser().parse_args
+    args = parse(["recipe", "--out", str(tmp_path), "--lidar-feature", "lidar_median"])
+    _check(args)
+    config = recipe_config(args)
+    assert config["env"]["state_features"] == ["velocity", "heading", "displacement", "lidar_median"]
+    assert config["env"]["environment_state_features"] == ["lidar_median"]
+    for collect in collect_argvs(args, config).values():
+        assert collect[collect.index("--state-features") + 1] == "velocity,heading,displacement,lidar_median"
+    flags = train_flags(args, config, "local/x", tmp_path)
+    assert "--env.state_features=[velocity,heading,displacement,lidar_median]" in flags
+    assert "--env.environment_state_features=[lidar_median]" in flags
+    default = parse(["recipe", "--out", str(tmp_path)])
+    assert not any("state_features" in f for f in train_flags(default, recipe_config(default), "x", tmp_path))
+    with pytest.raises(ValueError, match="holds no lidar"):
+        recipe_config(
+            parse(["recipe", "--out", str(tmp_path), "--config", "cpu-vision", "--lidar-feature", "lidar"])
+        )

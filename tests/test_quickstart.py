@@ -11,7 +11,7 @@ from lerobot_rowturn.cli import build_parser, main
 from lerobot_rowturn.cli.evaluate import _env_config
 from lerobot_rowturn.cli.quickstart import POLICY, train_command
 from lerobot_rowturn.cli.recipe import START_CLIP_STEPS
-from lerobot_rowturn.plugin.config import policy_config_path
+from lerobot_rowturn.plugin.config import policy_config
 
 SMALL = ["--mpc-episodes", "2", "--start-episodes", "1", "--teleop-episodes", "1", "--train-steps", "2"]
 SMALL += ["--eval-episodes", "1"]
@@ -37,7 +37,7 @@ def test_quickstart_runs_every_stage_and_reuses_them(tmp_path, capsys):
         and "CornRowTurn-v0: expert mpc" in report
         and "lerobot-train --config_path=" in report
     )
-    full_steps = json.loads(policy_config_path(POLICY).read_text())["steps"]
+    full_steps = policy_config(POLICY)["steps"]
     assert f"`rowturn recipe --config {POLICY}`) trains {full_steps} steps" in report
     assert f"Start clips stop after their first {START_CLIP_STEPS} steps" in report
     for path in ("dataset/README.md", "eval_policy/birdseye.png", "eval_mpc/metrics.json", "rollout.mp4"):

@@ -7,9 +7,8 @@ import json
 import pytest
 
 from lerobot_rowturn.cli import build_parser, main
-from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS
+from lerobot_rowturn.cli.recipe import RECIPES, START_CLIP_STEPS, TRAIN_SEEDS, recipe_config
 from lerobot_rowturn.cli.stages import task_code
-from lerobot_rowturn.plugin.config import policy_config_path
 from lerobot_rowturn.sim.env import state_names
 
 
@@ -37,6 +36,8 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     dagger = recipe == "cpu-goal"  # one DAgger round on top, over the four tasks
     if dagger:
         argv += ["--dagger-rounds", "1", "--dagger-episodes", "2", "--dagger-steps", "2"]
+    if recipe == "cpu-turn":  # the robust lidar feature in place of the config's, through every stage
+        argv += ["--lidar-feature", "lidar_median"]
     summary = _recipe(argv)
     tasks = RECIPES[recipe].tasks
     codes = [task_code(*task) for task in tasks]
@@ -48,8 +49,9 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     train_config = json.loads(
         (out / "train/checkpoints/000003/pretrained_model/train_config.json").read_text()
     )
-    bundled = json.loads(policy_config_path(recipe).read_text())
+    bundled = recipe_config(build_parser().parse_args(["recipe", *argv]))
     env = bundled["env"]
+    assert summary["state_features"] == env["state_features"]
     sensed, environment_state = env["state_features"], env.get("environment_state_features", [])
     for key in ("state_features", "environment_state_features", "image_height", "image_width"):
         if key in env:  # collected, converted, trained with them

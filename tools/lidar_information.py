@@ -2,9 +2,10 @@
 
 Drives ``in_row`` starts of seeded fields along the start row with a slow weave (so the offset varies), and
 at every step casts the realistic scan and the clean one from the same pose. Each scan is reduced to its
-sectors by the state's rule (each sector's nearest return) and by a low percentile and the median of each
-sector's beams. A ridge regression from the sectors (clipped at 3 m) to the true offset, fitted on three
-quarters of the fields, is scored by R^2 on the other quarter.
+sectors by the state's two lidar features (each sector's nearest return, ``lidar``, and its median,
+``lidar_median``) and by a low percentile of each sector's beams. A ridge regression from the sectors
+(clipped at 3 m) to the true offset, fitted on three quarters of the fields, is scored by R^2 on the other
+quarter.
 
     python tools/lidar_information.py [--fields 24]
 """
@@ -15,14 +16,17 @@ import json
 import numpy as np
 
 from lerobot_rowturn.sim.env import CornRowTurnEnv
-from lerobot_rowturn.sim.lidar import BEAMS_PER_SECTOR, LIDAR_SECTORS, Lidar
+from lerobot_rowturn.sim.lidar import BEAMS_PER_SECTOR, LIDAR_SECTORS, Lidar, reduce_sectors
 
 FIRST_SEED = 900_000
 REDUCTIONS = {
-    "clean, nearest": ("clean", lambda beams: beams.min(axis=1)),
-    "realistic, nearest (the state's)": ("realistic", lambda beams: beams.min(axis=1)),
-    "realistic, 25th percentile": ("realistic", lambda beams: np.percentile(beams, 25, axis=1)),
-    "realistic, median": ("realistic", lambda beams: np.median(beams, axis=1)),
+    "clean, nearest (lidar)": ("clean", lambda beams: reduce_sectors(beams, "lidar")),
+    "realistic, nearest (lidar)": ("realistic", lambda beams: reduce_sectors(beams, "lidar")),
+    "realistic, 25th percentile": (
+        "realistic",
+        lambda beams: np.percentile(beams.reshape(LIDAR_SECTORS, BEAMS_PER_SECTOR), 25, axis=1),
+    ),
+    "realistic, median (lidar_median)": ("realistic", lambda beams: reduce_sectors(beams, "lidar_median")),
 }
 
 
@@ -55,9 +59,7 @@ def main(fields: int) -> dict[str, float]:
             if info["phase"] != "start_row":
                 break
             beams = {
-                level: lidar.measure(model, data, rng).reshape(LIDAR_SECTORS, BEAMS_PER_SECTOR)
-                for level, lidar in lidars.items()
-                if lidar is not None
+                level: lidar.measure(model, data, rng) for level, lidar in lidars.items() if lidar is not None
             }
             for name, (level, reduce) in REDUCTIONS.items():
                 sectors[name].append(reduce(beams[level]))

@@ -13,7 +13,6 @@ scale.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import shutil
 import time
@@ -51,12 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="training and policy-evaluation device")
 
 
-def _policy_config() -> dict[str, Any]:
-    from lerobot_rowturn.plugin.config import policy_config_path
-
-    return json.loads(policy_config_path(POLICY).read_text())
-
-
 def train_command(out: Path, dataset: Path, steps: int, device: str) -> list[str]:
     """The stock ``lerobot-train`` command line (program first) that trains the quickstart's policy."""
     from lerobot_rowturn.plugin.config import policy_config_path
@@ -87,7 +80,7 @@ def _first_video(root: Path) -> Path | None:
     return videos[0] if videos else None
 
 
-def _report(out: Path, stages: dict[str, dict[str, Any]]) -> Path:
+def _report(out: Path, stages: dict[str, dict[str, Any]], full_steps: int) -> Path:
     from lerobot_rowturn.plugin.config import policy_config_path
 
     video = _first_video(out / "eval_policy")
@@ -101,7 +94,7 @@ def _report(out: Path, stages: dict[str, dict[str, Any]]) -> Path:
         mpc_metrics=(out / "eval_mpc" / "metrics.md").read_text(),
         video="rollout.mp4" if video else None,
         policy=POLICY,
-        full_steps=_policy_config()["steps"],
+        full_steps=full_steps,
         start_clip_steps=START_CLIP_STEPS,
         paper_config=policy_config_path("paper"),
     )
@@ -111,7 +104,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    env = _policy_config()["env"]
+    from lerobot_rowturn.plugin.config import policy_config
+
+    config = policy_config(POLICY)
+    env = config["env"]
     common = ["--workers", str(args.workers), "--state-features", ",".join(env["state_features"]), *TASK]
     stages: dict[str, dict[str, Any]] = {}
 
@@ -155,7 +151,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         lambda: evaluate(["--policy.path", checkpoint, "--device", args.device], "eval_policy"),
     )
     stages["eval_mpc"] = stage(out, "eval_mpc", lambda: evaluate(["--expert", "mpc"], "eval_mpc"))
-    report = _report(out, stages)
+    report = _report(out, stages, config["steps"])
     return {
         "report": str(report),
         "mpc_demo_success_rate": stages["collect_mpc"]["success_rate"],

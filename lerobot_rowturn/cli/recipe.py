@@ -40,7 +40,15 @@ from lerobot_rowturn.cli.stages import (
     task_grid,
     write_report,
 )
-from lerobot_rowturn.constants import CAMERAS, DIRECTIONS, IMAGE_SIZE, MAX_EPISODE_STEPS, OBS_IMAGES, RANDOM
+from lerobot_rowturn.constants import (
+    CAMERAS,
+    DIRECTIONS,
+    IMAGE_SIZE,
+    LIDAR_FEATURES,
+    MAX_EPISODE_STEPS,
+    OBS_IMAGES,
+    RANDOM,
+)
 from lerobot_rowturn.envs.cameras import NO_CAMERAS
 
 TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000, "starts": 400_000}
@@ -146,6 +154,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dagger-steps", type=int, default=2000, help="fine-tuning steps of each DAgger round"
     )
+    parser.add_argument(
+        "--lidar-feature",
+        choices=tuple(LIDAR_FEATURES),
+        help="the lidar state feature in place of the config's: lidar (each sector's nearest return) or"
+        " lidar_median (its median return, robust to leaves and weeds, docs/lidar.md); the stages in"
+        " --out/stages/ are reused by name, so a different feature needs a different --out (default: the"
+        " config's)",
+    )
     options.add_lidar_clutter_argument(
         parser,
         stage_default="the config's env.lidar_clutter, else clean. Every collection, the training env and"
@@ -156,10 +172,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="training and policy-evaluation device")
 
 
-def _recipe_config(name: str) -> dict[str, Any]:
-    from lerobot_rowturn.plugin.config import policy_config_path
+def recipe_config(args: argparse.Namespace) -> dict[str, Any]:
+    """The recipe's bundled config, its lidar state feature replaced by ``--lidar-feature`` if given."""
+    from lerobot_rowturn.plugin.config import policy_config
 
-    return json.loads(policy_config_path(name).read_text())
+    config = policy_config(args.config)
+    if args.lidar_feature is None:
+        return config
+    env = config["env"]
+    if not any(f in LIDAR_FEATURES for f in env["state_features"]):
+        raise ValueError(f"--lidar-feature: the {args.config} recipe's state holds no lidar")
+    for key in ("state_features", "environment_state_features"):
+        if key in env:
+            env[key] = [args.lidar_feature if f in LIDAR_FEATURES else f for f in env[key]]
+    return config
 
 
 def _cameras(config: dict[str, Any]) -> list[str]:
@@ -215,6 +241,11 @@ def train_flags(args: argparse.Namespace, config: dict[str, Any], repo_id: str, 
         f"--dataset.root={dataset}",
         "--dataset.video_backend=pyav",
         f"--env.lidar_clutter={_lidar_clutter(args, config)}",
+        *(
+            f"--env.{key}=[{','.join(config['env'][key])}]"
+            for key in ("state_features", "environment_state_features")
+            if args.lidar_feature and key in config["env"]
+        ),
         f"--policy.device={args.device}",
         f"--steps={args.steps or config['steps']}",
         f"--save_freq={args.save_freq or config['save_freq']}",
@@ -318,7 +349,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    config, recipe = _recipe_config(args.config), RECIPES[args.config]
+    config, recipe = recipe_config(args), RECIPES[args.config]
     repo_id = f"local/rowturn_{args.config.replace('-', '_')}"
     steps = args.steps or config["steps"]
     state = ",".join(config["env"]["state_features"])
@@ -399,6 +430,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "config": args.config,
         "lidar_clutter": _lidar_clutter(args, config),
+        "state_features": config["env"]["state_features"],
         "report": str(report),
         **policy,
         "mpc_success_rate": mpc["overall"]["success_rate"],

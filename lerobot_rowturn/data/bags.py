@@ -16,7 +16,7 @@ Each episode is resampled onto control ticks at ``fps`` from the start of its wi
 Times are the messages' header stamps (``stamps = "header"``, ``Twist`` has none and uses its receipt
 time) or the bag's receipt times (``"receipt"``). A message received more than ``max_gap_s`` after its
 header stamp is counted late. Images are resized to ``image_size``; a ``sensor_msgs/LaserScan`` is
-reduced as the simulated lidar's (`lidar_sectors`).
+reduced to the lidar state features as the simulated lidar's (`lidar_sectors`).
 
 What a real robot does not know (its world pose, the field, the task phase, lane and contacts, the true
 velocity, success) is written as unknown (`episodes.UNKNOWN_FIELDS`), never invented.
@@ -44,6 +44,7 @@ from lerobot_rowturn.constants import (
     DIRECTIONS,
     IMAGE_SIZE,
     IMAGE_SIZE_RANGE,
+    LIDAR_FEATURES,
     LIDAR_FOV_DEG,
     LIDAR_RANGE,
     LIDAR_SECTORS,
@@ -109,7 +110,7 @@ MAPPING_SCHEMA = {
     "state": {"features": "strings"},
 }
 """A mapping file's tables, their keys and the `KINDS` of their values (`BagMapping` says what each means)."""
-NEEDS = {"heading": "imu", "lidar": "lidar"}
+NEEDS = {"heading": "imu", **dict.fromkeys(LIDAR_FEATURES, "lidar")}
 """State features that need an optional topic."""
 
 
@@ -136,7 +137,8 @@ class BagMapping:
     imu: str | None = None
     """``sensor_msgs/Imu``, for the ``heading`` state feature."""
     lidar: str | None = None
-    """``sensor_msgs/LaserScan`` of a 2-D lidar scanning counter-clockwise, 0 rad ahead, for ``lidar``."""
+    """``sensor_msgs/LaserScan`` of a 2-D lidar scanning counter-clockwise, 0 rad ahead, for ``lidar`` and
+    ``lidar_median``."""
     marker: str | None = None
     """``std_msgs/Bool``: true starts an episode, false ends it."""
     ranges: tuple[tuple[float, float], ...] = ()
@@ -307,16 +309,26 @@ def _image(msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str,
     return cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA) if rgb.shape[:2] != (h, w) else rgb
 
 
-def lidar_sectors(angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """A scan's nearest valid return (m) in each of the state's `LIDAR_SECTORS` equal sectors of
-    `LIDAR_FOV_DEG`, right to left, as the simulated lidar gives them: `LIDAR_RANGE` where a sector has
-    none, ranges capped at it; beams outside the field of view are ignored."""
+def lidar_sectors(
+    angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray, feature: str = "lidar"
+) -> np.ndarray:
+    """A scan's beams reduced to the lidar ``feature``'s value (`LIDAR_FEATURES`: the nearest valid return or
+    the median return, m) in each of the state's `LIDAR_SECTORS` equal sectors of `LIDAR_FOV_DEG`, right to
+    left, as the simulated lidar gives them: ranges capped at `LIDAR_RANGE`, an invalid beam reading it in
+    the median (as a simulated beam without a return does), `LIDAR_RANGE` where a sector has no valid
+    return; beams outside the field of view are ignored."""
     half, width = np.deg2rad(LIDAR_FOV_DEG) / 2, np.deg2rad(LIDAR_FOV_DEG) / LIDAR_SECTORS
     angles = np.angle(np.exp(1j * np.asarray(angles, np.float64)))  # wrapped to (-pi, pi]
     sector = np.floor((angles + half) / width).astype(np.int64)
-    use = valid & (sector >= 0) & (sector < LIDAR_SECTORS)
+    inside = (sector >= 0) & (sector < LIDAR_SECTORS)
+    capped = np.where(valid, np.minimum(np.asarray(ranges, np.float64), LIDAR_RANGE), LIDAR_RANGE)
     out = np.full(LIDAR_SECTORS, LIDAR_RANGE)
-    np.minimum.at(out, sector[use], np.minimum(np.asarray(ranges, np.float64)[use], LIDAR_RANGE))
+    if LIDAR_FEATURES[feature] == "nearest":
+        use = valid & inside
+        np.minimum.at(out, sector[use], capped[use])
+        return out
+    for k in np.unique(sector[inside & valid]):
+        out[k] = np.median(capped[inside & (sector == k)])
     return out
 
 
@@ -324,7 +336,7 @@ def _scan(msg: Any) -> np.ndarray:
     ranges = np.asarray(msg.ranges, np.float64)
     angles = msg.angle_min + msg.angle_increment * np.arange(len(ranges))
     valid = np.isfinite(ranges) & (ranges >= msg.range_min) & (ranges <= msg.range_max)
-    return lidar_sectors(angles, ranges, valid)
+    return np.stack([lidar_sectors(angles, ranges, valid, feature) for feature in LIDAR_FEATURES])
 
 
 def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str, t: float) -> Any:
@@ -476,9 +488,9 @@ def _state(
         elif feature == "displacement":
             d, c, s = odo[:, 2:4] - odo[0, 2:4], math.cos(odo[0, 4]), math.sin(odo[0, 4])
             columns += [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]
-        elif feature == "lidar":
+        elif feature in LIDAR_FEATURES:
             assert lidar is not None
-            columns += list(lidar.T)
+            columns += list(lidar[:, list(LIDAR_FEATURES).index(feature)].T)
         else:  # goal
             n = len(odo)
             columns += [np.full(n, 1.0 if m.direction == "left" else -1.0), np.full(n, float(m.rows_to_skip))]

@@ -19,6 +19,7 @@ from typing import Any
 import jinja2
 
 from lerobot_rowturn.constants import (
+    LIDAR_FEATURES,
     LIDAR_FOV_DEG,
     LIDAR_RANGE,
     LIDAR_SECTORS,
@@ -103,12 +104,13 @@ def state_docs() -> dict[str, tuple[str, str]]:
         ),
         "dy": ("m", "the same across the start row, positive to the left"),
         **{
-            f"lidar{i}": (
+            f"{feature}{i}": (
                 "m",
-                f"2-D lidar: nearest return between {i * width - LIDAR_FOV_DEG / 2:g} and"
+                f"2-D lidar: {reduction} return between {i * width - LIDAR_FOV_DEG / 2:g} and"
                 f" {(i + 1) * width - LIDAR_FOV_DEG / 2:g} deg (0 ahead, positive to the left), range noise"
                 f" of std {lidar['LIDAR_NOISE']} m, {LIDAR_RANGE:g} m without a return",
             )
+            for feature, reduction in LIDAR_FEATURES.items()
             for i in range(LIDAR_SECTORS)
         },
         "turn_sign": ("-", "the task: +1 turn left, -1 turn right"),

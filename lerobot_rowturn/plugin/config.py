@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import importlib.resources
+import json
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -54,6 +55,11 @@ def policy_config_path(name: str) -> Path:
     if name not in POLICY_CONFIGS:
         raise ValueError(f"unknown policy config {name!r}; choose one of {list(POLICY_CONFIGS)}")
     return Path(str(importlib.resources.files("lerobot_rowturn.plugin") / "policy_configs" / f"{name}.json"))
+
+
+def policy_config(name: str) -> dict[str, Any]:
+    """The bundled training config ``name`` (`policy_config_path`) as a dict."""
+    return json.loads(policy_config_path(name).read_text())
 
 
 class SplitEnvironmentState(gym.ObservationWrapper):

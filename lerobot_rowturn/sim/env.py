@@ -15,6 +15,7 @@ from lerobot_rowturn.constants import (
     CONTROL_HZ,
     DIRECTIONS,
     INITIAL_CONDITIONS,
+    LIDAR_FEATURES,
     PAPER_STATE,
     ROWS_TO_SKIP,
     STATE_FEATURES,
@@ -47,7 +48,8 @@ SOIL_RGB = (120, 95, 70)
 # with a per-episode gyro bias (`GYRO_BIAS`). ``displacement``: wheel-odometry position (m) since reset in
 # the start row's frame (x along the rows, y to the left), integrated from the measured speed with a
 # per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
-# ``lidar``: the 2-D lidar's nearest return (m) in each of its sectors, right to left (`sim.lidar`).
+# ``lidar``, ``lidar_median``: the 2-D lidar's nearest or median return (m) in each of its sectors, right
+# to left, both from the same scan (`sim.lidar`).
 # ``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip.
 HEADING_INIT_NOISE = np.deg2rad(1.0)
 GYRO_BIAS = 0.003
@@ -200,6 +202,7 @@ class CornRowTurnEnv(gym.Env):
         self.frustum_culling = frustum_culling
         self.state_features = _state_features(state_features)
         self.state_names = state_names(self.state_features)
+        self._lidar_features = tuple(f for f in self.state_features if f in LIDAR_FEATURES)
         self.lidar_clutter = lidar_levels.lidar_clutter(lidar_clutter)
         self.metadata = {**self.metadata, "render_fps": control_hz}
 
@@ -265,7 +268,7 @@ class CornRowTurnEnv(gym.Env):
         self.data = mujoco.MjData(self.world.model)
         self._birdseye_plan = None
         self._v_index, self._omega_index = velocity_indices(self.world.model)
-        self.lidar = Lidar(self.world.model, self.lidar_clutter) if "lidar" in self.state_features else None
+        self.lidar = Lidar(self.world.model, self.lidar_clutter) if self._lidar_features else None
         self._randomise_appearance(self.world.model, rng)
         self._place_robot(*self._initial_pose(field, task, init, rng))
         self._substeps = max(1, round(self.control_dt / self.world.model.opt.timestep))
@@ -575,7 +578,7 @@ class CornRowTurnEnv(gym.Env):
             "goal": [1.0 if self._task.direction == "left" else -1.0, float(self._task.rows_to_skip)],
         }
         if self.lidar is not None:
-            parts["lidar"] = self.lidar.sectors(self._world.model, self.data, rng)
+            parts.update(self.lidar.sectors(self._world.model, self.data, rng, self._lidar_features))
         state = np.concatenate([parts[f] for f in self.state_features]).astype(np.float32)
         if not self.cameras:
             return {"agent_pos": state}

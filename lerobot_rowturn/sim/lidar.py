@@ -3,8 +3,8 @@
 A scan is `LIDAR_BEAMS` horizontal rays in the robot's frame, cast with `mujoco.mj_multiRay` against the
 collision geoms (group 3): the stalks, the ground (the site moves with the chassis, so a pitched or rolled
 scan can hit a bump) and nothing of the robot itself.
-The state holds the nearest return of each of `constants.LIDAR_SECTORS` equal sectors, right to left:
-the usual way to shrink a scan for a learner (a single beam sees through the gaps between stalks).
+The state holds each of `constants.LIDAR_SECTORS` equal sectors, right to left, reduced to one value:
+its nearest return (``lidar``) or its median one (``lidar_median``), `constants.LIDAR_FEATURES`.
 
 How much else the scan meets is a named level of `LIDAR_CLUTTER` (docs/lidar.md). ``clean``, the env's
 default, sees stalks and ground only, with range noise, as before the levels existed. ``realistic`` also
@@ -21,7 +21,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
+from lerobot_rowturn.constants import LIDAR_FEATURES, LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
 from lerobot_rowturn.sim.field import Field
 from lerobot_rowturn.sim.render import CORN_GROUP
 
@@ -101,6 +101,13 @@ DEFAULT_LIDAR_CLUTTER = "clean"
 NO_RETURN, STALK_OR_GROUND, LEAF, WEED, SPURIOUS, DROPPED = range(6)
 
 
+def reduce_sectors(beams: np.ndarray, feature: str) -> np.ndarray:
+    """A scan's ranges (..., `LIDAR_BEAMS`), right to left, reduced to the ``feature``'s value of each
+    sector (`constants.LIDAR_FEATURES`): (..., `LIDAR_SECTORS`)."""
+    sectors = np.asarray(beams).reshape(*np.shape(beams)[:-1], LIDAR_SECTORS, BEAMS_PER_SECTOR)
+    return sectors.min(axis=-1) if LIDAR_FEATURES[feature] == "nearest" else np.median(sectors, axis=-1)
+
+
 def lidar_clutter(level: str | LidarClutter) -> LidarClutter:
     """The `LidarClutter` of a level's name (or the level itself); an unknown name raises `ValueError`."""
     if isinstance(level, LidarClutter):
@@ -118,7 +125,7 @@ def lidar_clutter_record(clutter: LidarClutter) -> str | dict[str, Any]:
 
 
 class Lidar:
-    """Casts the scan of one model's lidar; `sectors` gives the state entries."""
+    """Casts the scan of one model's lidar; `sectors` gives the state's lidar features."""
 
     def __init__(self, model: mujoco.MjModel, clutter: str | LidarClutter = DEFAULT_LIDAR_CLUTTER) -> None:
         self._site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, SITE)
@@ -253,6 +260,9 @@ class Lidar:
         self.sources = np.where(spurious, SPURIOUS, sources).astype(np.int8)
         return np.clip(noisy, 0.0, LIDAR_RANGE)
 
-    def sectors(self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator) -> np.ndarray:
-        """The measured scan (`measure`) reduced to each sector's nearest return."""
-        return self.measure(model, data, rng).reshape(LIDAR_SECTORS, BEAMS_PER_SECTOR).min(axis=1)
+    def sectors(
+        self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator, features: tuple[str, ...]
+    ) -> dict[str, np.ndarray]:
+        """One measured scan (`measure`) reduced to each of the lidar ``features`` (`reduce_sectors`)."""
+        beams = self.measure(model, data, rng)
+        return {feature: reduce_sectors(beams, feature) for feature in features}
