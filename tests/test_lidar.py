@@ -406,8 +406,8 @@ def test_the_recipe_swaps_its_lidar_feature(tmp_path) -> None:
     for collect in collect_argvs(args, config).values():
         assert collect[collect.index("--state-features") + 1] == "velocity,heading,displacement,lidar_median"
     flags = train_flags(args, config, "local/x", tmp_path)
-    assert "--env.state_features=[velocity,heading,displacement,lidar_median]" in flags
-    assert "--env.environment_state_features=[lidar_median]" in flags
+    assert '--env.state_features=["velocity","heading","displacement","lidar_median"]' in flags
+    assert '--env.environment_state_features=["lidar_median"]' in flags
     default = parse(["recipe", "--out", str(tmp_path)])
     assert not any("state_features" in f for f in train_flags(default, recipe_config(default), "x", tmp_path))
     with pytest.raises(ValueError, match="holds no lidar"):

@@ -242,7 +242,7 @@ def train_flags(args: argparse.Namespace, config: dict[str, Any], repo_id: str, 
         "--dataset.video_backend=pyav",
         f"--env.lidar_clutter={_lidar_clutter(args, config)}",
         *(
-            f"--env.{key}=[{','.join(config['env'][key])}]"
+            f"--env.{key}={json.dumps(config['env'][key], separators=(',', ':'))}"  # a config file's list
             for key in ("state_features", "environment_state_features")
             if args.lidar_feature and key in config["env"]
         ),
