@@ -15,6 +15,7 @@ BENCHMARKS: dict[str, list[str]] = {  # module -> its argv
     "bench_convert": [],
     "bench_import": [],
     "bench_eval": [],
+    "bench_dagger": [],
     "bench_train": [],
     "bench_train_step": [],
 }

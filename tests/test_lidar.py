@@ -409,7 +409,10 @@ def test_the_recipe_swaps_its_lidar_feature(tmp_path) -> None:
     assert '--env.state_features=["velocity","heading","displacement","lidar_median"]' in flags
     assert '--env.environment_state_features=["lidar_median"]' in flags
     default = parse(["recipe", "--out", str(tmp_path)])
-    assert not any("state_features" in f for f in train_flags(default, recipe_config(default), "x", tmp_path))
+    flags = train_flags(default, recipe_config(default), "x", tmp_path)
+    assert not any("state_features" in f or f.startswith("--seed") for f in flags)
+    seeded = parse(["recipe", "--out", str(tmp_path), "--train-seed", "7"])
+    assert "--seed=7" in train_flags(seeded, recipe_config(seeded), "x", tmp_path)
     with pytest.raises(ValueError, match="holds no lidar"):
         recipe_config(
             parse(["recipe", "--out", str(tmp_path), "--config", "cpu-vision", "--lidar-feature", "lidar"])

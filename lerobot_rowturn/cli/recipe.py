@@ -122,6 +122,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, help="training steps (default: the config's)")
     parser.add_argument("--save-freq", type=int, help="checkpoint every N steps (default: the config's)")
     parser.add_argument(
+        "--train-seed",
+        type=int,
+        help="lerobot-train's --seed (the weights' initialisation, the batches' order), for a second training"
+        " seed on the same demonstrations; a different seed needs a different --out (default: LeRobot's)",
+    )
+    parser.add_argument(
         "--eval-freq", type=int, help="evaluate the checkpoints every N steps, and the last (default: all)"
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per checkpoint")
@@ -249,6 +255,7 @@ def train_flags(args: argparse.Namespace, config: dict[str, Any], repo_id: str, 
         f"--policy.device={args.device}",
         f"--steps={args.steps or config['steps']}",
         f"--save_freq={args.save_freq or config['save_freq']}",
+        *([f"--seed={args.train_seed}"] if args.train_seed is not None else []),
     ]
 
 
