@@ -16,7 +16,7 @@ import time
 
 import torch
 
-from lerobot_rowturn.plugin.config import POLICY_CONFIGS, CornRowTurnEnvConfig, policy_config_path
+from lerobot_rowturn.plugin.config import POLICY_CONFIGS, CornRowTurnEnvConfig, policy_config
 from lerobot_rowturn.sim.env import state_names
 
 CPU_BATCH_CAP = {"paper": 8}
@@ -27,7 +27,7 @@ def _policy(preset: str):
     from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
     from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 
-    config = json.loads(policy_config_path(preset).read_text())
+    config = policy_config(preset)
     fields = {k: v for k, v in config["policy"].items() if k not in ("type", "device", "use_amp")}
     for key in ("resize_shape", "crop_shape"):
         if fields.get(key) is not None:

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from benchmarks.bench_convert import record
-from lerobot_rowturn.plugin.config import policy_config_path
+from lerobot_rowturn.plugin.config import policy_config
 
 REPEATS = 3
 
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--episodes", type=int, default=3, help="recorded episodes for the loading figures")
     parser.add_argument("--frames", type=int, default=40, help="steps per recorded episode")
     args = parser.parse_args(argv)
-    config = json.loads(policy_config_path(args.preset).read_text())
+    config = policy_config(args.preset)
     if not any(f["type"] == "VISUAL" for f in config["policy"].get("input_features", {}).values()):
         raise ValueError(f"{args.preset} names no camera inputs: nothing to load or encode")
     figures: dict[str, Any] = {"preset": args.preset, "torch_threads": torch.get_num_threads()}
