@@ -1,11 +1,13 @@
-"""How much of the robot's lateral offset in its start lane the 18 lidar sectors tell, clean and realistic.
+"""How much of the robot's lateral offset in its start lane, and of its distance to the lane's end, the 18
+lidar sectors tell, clean and realistic.
 
 Drives ``in_row`` starts of seeded fields along the start row with a slow weave (so the offset varies), and
 at every step casts the realistic scan and the clean one from the same pose. Each scan is reduced to its
 sectors by the state's two lidar features (each sector's nearest return, ``lidar``, and its median,
 ``lidar_median``) and by a low percentile of each sector's beams. A ridge regression from the sectors
-(clipped at 3 m) to the true offset, fitted on three quarters of the fields, is scored by R^2 on the other
-quarter.
+(clipped at 3 m) to the true offset, and another to the true distance to the start lane's end (where its
+nearer row ends; capped at `ROW_END_CAP`), each fitted on three quarters of the fields, is scored by R^2 on
+the other quarter.
 
     python tools/lidar_information.py [--fields 24]
 """
@@ -19,6 +21,8 @@ from lerobot_rowturn.sim.env import CornRowTurnEnv
 from lerobot_rowturn.sim.lidar import BEAMS_PER_SECTOR, LIDAR_SECTORS, Lidar, reduce_sectors
 
 FIRST_SEED = 900_000
+ROW_END_CAP = 3.0
+"""The distance to the lane's end (m) is capped here: the turn needs it near, not far."""
 REDUCTIONS = {
     "clean, nearest (lidar)": ("clean", lambda beams: reduce_sectors(beams, "lidar")),
     "realistic, nearest (lidar)": ("realistic", lambda beams: reduce_sectors(beams, "lidar")),
@@ -38,9 +42,9 @@ def _held_out_r2(x: np.ndarray, y: np.ndarray, test: np.ndarray) -> float:
     return float(1 - (residual**2).mean() / y[test].var())
 
 
-def main(fields: int) -> dict[str, float]:
+def main(fields: int) -> dict[str, dict[str, float]]:
     sectors: dict[str, list[np.ndarray]] = {name: [] for name in REDUCTIONS}
-    offsets, field_ids = [], []
+    offsets, to_end, field_ids = [], [], []
     for k in range(fields):
         env = CornRowTurnEnv(
             cameras="none",
@@ -64,14 +68,20 @@ def main(fields: int) -> dict[str, float]:
             for name, (level, reduce) in REDUCTIONS.items():
                 sectors[name].append(reduce(beams[level]))
             offsets.append(info["pose"][1] - env.field.lane_y[task.start_lane])
+            to_end.append(min(env.field.lane_end_x(task.start_lane) - info["pose"][0], ROW_END_CAP))
             field_ids.append(k)
             _, _, terminated, truncated, info = env.step(np.array([0.5, 0.6 * np.sin(t / 6.0 + k)]))
             if terminated or truncated:
                 break
         env.close()
-    y, test = np.array(offsets), np.array(field_ids) % 4 == 0
-    result = {name: round(_held_out_r2(np.array(x), y, test), 2) for name, x in sectors.items()}
-    print(json.dumps({"samples": len(y), "offset_std_m": round(float(y.std()), 3), "held_out_r2": result}))
+    test = np.array(field_ids) % 4 == 0
+    targets = {"lateral_offset": np.array(offsets), "distance_to_row_end": np.array(to_end)}
+    result = {
+        target: {name: round(_held_out_r2(np.array(x), y, test), 2) for name, x in sectors.items()}
+        for target, y in targets.items()
+    }
+    spread = {target: round(float(y.std()), 3) for target, y in targets.items()}
+    print(json.dumps({"samples": len(test), "std_m": spread, "held_out_r2": result}))
     return result
 
 
