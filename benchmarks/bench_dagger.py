@@ -52,13 +52,20 @@ def _checkpoint(root: Path) -> Path:
     return root / "train/checkpoints/last/pretrained_model"
 
 
-def _pooled(settings: dict, seeds: list[int], out: Path, one_thread: bool) -> tuple[float, int]:
-    """Seconds and control steps of the rollouts of ``seeds`` on `WORKERS` pooled workers."""
-    init = dagger_cli._init_pool_worker if one_thread else dagger_cli._init_worker
+def _default_threads(settings: dict, seeds: list[int], out: Path) -> tuple[float, int]:
+    """Seconds and control steps of the rollouts of ``seeds`` on `WORKERS` pooled workers that keep
+    torch's default threads (`rowturn dagger`'s pool before it set one thread a worker)."""
     start = time.perf_counter()
-    with worker_pool(WORKERS, init, (settings, out)) as pool:
+    with worker_pool(WORKERS, dagger_cli._init_worker, (settings, out)) as pool:
         done = [f.result() for f in as_completed([pool.submit(dagger_cli._rollout_one, s) for s in seeds])]
     return time.perf_counter() - start, sum(o["steps"] for o in done)
+
+
+def _one_thread(settings: dict, seeds: list[int], out: Path) -> tuple[float, int]:
+    """The same rollouts as `rowturn dagger --workers 2` pools them (one torch thread a worker)."""
+    start = time.perf_counter()
+    done = dagger_cli.rollouts(settings, seeds, out, WORKERS)
+    return time.perf_counter() - start, done["steps"]
 
 
 def main(argv: list[str]) -> dict[str, object]:
@@ -76,8 +83,8 @@ def main(argv: list[str]) -> dict[str, object]:
         settings = dagger_cli.rollout_settings(dagger_args, checkpoint, beta=0.0)
         seeds = list(range(SEED, SEED + args.episodes))
         arms = {}
-        for name, one_thread in (("default_threads", False), ("one_thread", True)):
-            seconds, steps = _pooled(settings, seeds, root / name, one_thread)
+        for name, arm in (("default_threads", _default_threads), ("one_thread", _one_thread)):
+            seconds, steps = arm(settings, seeds, root / name)
             arms[name] = {
                 "seconds": round(seconds, 1),
                 "steps": steps,

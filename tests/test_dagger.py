@@ -161,6 +161,8 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
         assert len(action) >= 2 and episode.steps["perturbed"].all()
         np.testing.assert_allclose(action, _mpc_labels(episode.meta, command), atol=1e-5)
         assert np.abs(action - command).max() > 1e-3  # the policy's commands, not the MPC's
+    rolled = json.loads((out / "stages/round_01_rollouts.json").read_text())
+    assert rolled["steps"] == sum(len(read_episode(p).steps["action"]) for p in episodes)
 
     # The dataset (a copy: the original is unchanged) grew by those episodes.
     before = json.loads((base / "meta/info.json").read_text())["total_episodes"]

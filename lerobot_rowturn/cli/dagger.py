@@ -260,6 +260,7 @@ def rollouts(settings: dict[str, Any], seeds: list[int], out: Path, workers: int
         "successes": successes,
         "success_rate": round(successes / len(done), 4),
         "terminations": dict(Counter(o["termination"] for o in done)),
+        "steps": sum(o["steps"] for o in done),
         "seconds": round(time.perf_counter() - start, 1),
         "out": str(out),
     }
