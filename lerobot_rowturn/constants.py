@@ -29,22 +29,29 @@ LIDAR_SECTORS = 18
 """Equal sectors of the lidar scan, right to left, each reduced to one value of the state."""
 LIDAR_RANGE = 10.0
 """The lidar's largest range (m, the UST-10LX's): a sector without a return reads this."""
+LIDAR_GRID_X = tuple(round(-1.0 + 0.5 * i, 2) for i in range(11))
+"""Edges (m) of the lidar grid's cells (``lidar_grid``) along the robot's forward axis, from the lidar."""
+LIDAR_GRID_Y = tuple(round(-2.0 + 0.4 * i, 2) for i in range(11))
+"""Edges (m) of the lidar grid's cells across it, right (negative) to left."""
 STATE_FEATURES: dict[str, tuple[str, ...]] = {
     "velocity": ("v", "omega"),
     "heading": ("heading",),
     "displacement": ("dx", "dy"),
     "lidar": tuple(f"lidar{i}" for i in range(LIDAR_SECTORS)),
     "lidar_median": tuple(f"lidar_median{i}" for i in range(LIDAR_SECTORS)),
+    "lidar_grid": tuple(f"lidar_grid{i}" for i in range((len(LIDAR_GRID_X) - 1) * (len(LIDAR_GRID_Y) - 1))),
     "goal": ("turn_sign", "rows_to_skip"),
 }
 """What a robot's state (the env's ``agent_pos``, a dataset's ``observation.state``) can hold, in this
 order, and the names of its entries: measured ``[v, omega]``, IMU heading relative to the start row,
-odometry displacement in the start row's frame, the 2-D lidar's sectors (`LIDAR_FEATURES`), the task
+odometry displacement in the start row's frame, the 2-D lidar's scan reduced (`LIDAR_FEATURES`), the task
 (`sim.env` says how the env measures them, `data.bags` how a real robot's logs give them)."""
-LIDAR_FEATURES = {"lidar": "nearest", "lidar_median": "median"}
-"""The state features of the 2-D lidar's scan and how each reduces a sector's beams to one value: the
-nearest return, the usual way to shrink a scan for a learner (a single beam sees through the gaps between
-stalks, and one leaf or weed in a sector sets it), or the median return, robust to a few (docs/lidar.md)."""
+LIDAR_FEATURES = {"lidar": "nearest", "lidar_median": "median", "lidar_grid": "grid"}
+"""The state features of the 2-D lidar's scan and how each reduces its beams: per sector, the nearest
+return, the usual way to shrink a scan for a learner (a single beam sees through the gaps between stalks,
+and one leaf or weed in a sector sets it), or the median return, robust to a few; or a bird's-eye grid
+of `LIDAR_GRID_X` x `LIDAR_GRID_Y` cells about the lidar, each holding log(1 + the returns in it), as a
+robot's local costmap bins a scan, x-major, each x row right to left (`lidar_grid`, docs/lidar.md)."""
 PAPER_STATE = ("velocity",)
 """The paper's state, of `STATE_FEATURES`: the measured body ``[v, omega]``; the default everywhere."""
 SOURCE_MPC = "mpc"

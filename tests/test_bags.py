@@ -25,7 +25,13 @@ pytest.importorskip("rosbags")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from lerobot_rowturn.cli import main  # noqa: E402
-from lerobot_rowturn.constants import LIDAR_RANGE, LIDAR_SECTORS  # noqa: E402
+from lerobot_rowturn.constants import (  # noqa: E402
+    LIDAR_GRID_X,
+    LIDAR_GRID_Y,
+    LIDAR_RANGE,
+    LIDAR_SECTORS,
+    STATE_FEATURES,
+)
 from lerobot_rowturn.data.bags import BagError, BagMapping, import_bags  # noqa: E402
 from lerobot_rowturn.data.episodes import UNKNOWN_FIELDS, UNKNOWN_INT, list_episodes, read_episode  # noqa: E402
 
@@ -511,7 +517,7 @@ def test_cli_then_convert_with_simulated_episodes(tmp_path: Path, capsys) -> Non
 def test_a_laser_scan_becomes_the_simulated_lidars_sectors(tmp_path: Path) -> None:
     bag = tmp_path / "scan.bag"
     log = write_bag(bag, lidar=True)
-    features = ["velocity", "lidar", "lidar_median"]
+    features = ["velocity", "lidar", "lidar_median", "lidar_grid"]
     mapping = _mapping(topics__lidar=LIDAR, state__features=features)
     import_bags([bag], mapping, tmp_path / "raw", progress=False)
     ep = read_episode(list_episodes(tmp_path / "raw")[0])
@@ -520,6 +526,7 @@ def test_a_laser_scan_becomes_the_simulated_lidars_sectors(tmp_path: Path) -> No
         *("v", "omega"),
         *(f"lidar{i}" for i in range(LIDAR_SECTORS)),
         *(f"lidar_median{i}" for i in range(LIDAR_SECTORS)),
+        *(f"lidar_grid{i}" for i in range(len(STATE_FEATURES["lidar_grid"]))),
     ]
     assert ep.meta["topics"]["lidar"] == LIDAR and ep.num_frames == len(exp["ticks"])
     stamps = np.asarray(log.stamps[LIDAR])
@@ -536,9 +543,19 @@ def test_a_laser_scan_becomes_the_simulated_lidars_sectors(tmp_path: Path) -> No
                 median[sector] = np.median(
                     np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)[inside]
                 )
+        # The grid: each valid return within the field of view weighs the scan's step in degrees (0.25).
+        degrees = np.zeros((len(LIDAR_GRID_X) - 1, len(LIDAR_GRID_Y) - 1))
+        for a, r in zip(angles[valid], ranges[valid], strict=True):
+            x, y = r * np.cos(a), r * np.sin(a)
+            ix = [i for i in range(degrees.shape[0]) if LIDAR_GRID_X[i] <= x < LIDAR_GRID_X[i + 1]]
+            iy = [i for i in range(degrees.shape[1]) if LIDAR_GRID_Y[i] <= y < LIDAR_GRID_Y[i + 1]]
+            if ix and iy and abs(a) <= np.deg2rad(135):
+                degrees[ix[0], iy[0]] += 270 / LIDAR_BEAMS
         state = ep.steps["state"][k]
         np.testing.assert_allclose(state[2 : 2 + LIDAR_SECTORS], nearest, rtol=1e-6)
-        np.testing.assert_allclose(state[2 + LIDAR_SECTORS :], median, rtol=1e-6)
+        np.testing.assert_allclose(state[2 + LIDAR_SECTORS : 2 + 2 * LIDAR_SECTORS], median, rtol=1e-6)
+        np.testing.assert_allclose(state[2 + 2 * LIDAR_SECTORS :], np.log1p(degrees.ravel()), atol=1e-5)
+        assert degrees.sum() > 10  # the scan's near returns fill cells
         assert nearest[LIDAR_SECTORS // 2] == LIDAR_RANGE  # ahead: only returns beyond range_max
 
     with pytest.raises(ValueError, match="'lidar' needs the lidar topic"):

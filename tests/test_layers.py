@@ -15,6 +15,7 @@ LAYERS = {
     # layer 0: the registration, shared constants and the asset packages
     "lerobot_rowturn": 0,
     "lerobot_rowturn.constants": 0,
+    "lerobot_rowturn.lidar_grid": 0,
     "lerobot_rowturn.envs": 0,
     "lerobot_rowturn.datasets_cards": 0,
     "lerobot_rowturn.sim": 1,

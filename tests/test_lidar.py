@@ -13,9 +13,11 @@ from lerobot_rowturn.constants import (
     LIDAR_SECTORS,
     STATE_FEATURES,
 )
-from lerobot_rowturn.data.bags import lidar_sectors
+from lerobot_rowturn.data.bags import lidar_feature
+from lerobot_rowturn.lidar_grid import GRID_SHAPE, occupancy_grid
 from lerobot_rowturn.sim.env import CornRowTurnEnv
 from lerobot_rowturn.sim.lidar import (
+    BEAM_ANGLES,
     BEAMS_PER_SECTOR,
     DEFAULT_LIDAR_CLUTTER,
     DROPPED,
@@ -26,7 +28,7 @@ from lerobot_rowturn.sim.lidar import (
     SPURIOUS,
     Lidar,
     LidarClutter,
-    reduce_sectors,
+    reduce_scan,
 )
 from lerobot_rowturn.sim.world import STALK_COLLIDER_HEIGHT
 
@@ -106,41 +108,86 @@ def test_the_scan_tells_the_row_from_the_row_end() -> None:
 
 
 def test_a_real_scans_reduction_matches_the_simulated_one() -> None:
-    """`data.bags.lidar_sectors` (a ROS ``LaserScan``) bins beams by angle; the simulator's beams per sector
-    must give the same sectors."""
-    half = np.deg2rad(LIDAR_FOV_DEG) / 2
-    angles = -half + (np.arange(LIDAR_BEAMS) + 0.5) * (2 * half / LIDAR_BEAMS)
+    """`data.bags.lidar_feature` (a ROS ``LaserScan``) bins beams by angle; the simulator's beams per sector
+    must give the same sectors, and the same grid."""
+    angles = BEAM_ANGLES
     ranges = np.random.default_rng(0).uniform(0.1, 12.0, LIDAR_BEAMS)
     valid = np.random.default_rng(1).uniform(size=LIDAR_BEAMS) > 0.2
     valid[: 2 * BEAMS_PER_SECTOR] = False  # the two rightmost sectors return nothing
     # The simulator's beams: a beam without a return reads LIDAR_RANGE.
     sim_beams = np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)
-    for feature in LIDAR_FEATURES:
-        real = lidar_sectors(angles, ranges, valid, feature)
-        np.testing.assert_array_equal(real, reduce_sectors(sim_beams, feature))
-        assert np.all(real[:2] == LIDAR_RANGE)
-    nearest, median = (reduce_sectors(sim_beams, f) for f in ("lidar", "lidar_median"))
+    ranges[5 * BEAMS_PER_SECTOR : 6 * BEAMS_PER_SECTOR] = 1.0  # some returns inside the grid
+    sim_beams = np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)
+    for feature, reduction in LIDAR_FEATURES.items():
+        real = lidar_feature(angles, ranges, valid, feature)
+        np.testing.assert_allclose(real, reduce_scan(sim_beams, feature), rtol=1e-12)
+        if reduction != "grid":
+            assert np.all(real[:2] == LIDAR_RANGE)
+        assert real.shape == (len(STATE_FEATURES[feature]),)
+    assert reduce_scan(sim_beams, "lidar_grid").max() > 0
+    nearest, median = (reduce_scan(sim_beams, f) for f in ("lidar", "lidar_median"))
     assert np.all(nearest <= median) and np.any(nearest < median)
 
 
-def test_the_median_feature_reads_the_same_scan_and_shrugs_off_a_leaf() -> None:
-    """``lidar_median`` comes from the scan ``lidar`` does, so asking for it draws nothing more from the
-    env's generator; a few short returns in a sector (a leaf, a weed) set its nearest return, not its
-    median."""
+def test_the_median_and_grid_read_the_same_scan_and_the_median_shrugs_off_a_leaf() -> None:
+    """``lidar_median`` and ``lidar_grid`` come from the scan ``lidar`` does, so asking for them draws
+    nothing more from the env's generator; a few short returns in a sector (a leaf, a weed) set its
+    nearest return, not its median; in a lane the grid sees both rows."""
     kwargs = {"cameras": "none", "initial_condition": "in_row", "lidar_clutter": "realistic"}
-    both = CornRowTurnEnv(state_features=("velocity", "lidar", "lidar_median"), **kwargs)
+    every = CornRowTurnEnv(state_features=("velocity", "lidar", "lidar_median", "lidar_grid"), **kwargs)
     nearest_only = CornRowTurnEnv(state_features=("velocity", "lidar"), **kwargs)
-    assert both.state_names[2 + LIDAR_SECTORS :] == list(STATE_FEATURES["lidar_median"])
+    grid_names = list(STATE_FEATURES["lidar_grid"])
+    assert every.state_names[2 + LIDAR_SECTORS : 2 + 2 * LIDAR_SECTORS] == list(
+        STATE_FEATURES["lidar_median"]
+    )
+    assert every.state_names[2 + 2 * LIDAR_SECTORS :] == grid_names
+    assert every.observation_space["agent_pos"].shape == (2 + 2 * LIDAR_SECTORS + len(grid_names),)
     states = []
-    for env in (both, nearest_only):
+    for env in (every, nearest_only):
         env.reset(seed=11)
         states.append(np.stack([env.step([0.4, 0.1])[0]["agent_pos"] for _ in range(30)]))
-    lidar, median = states[0][:, 2 : 2 + LIDAR_SECTORS], states[0][:, 2 + LIDAR_SECTORS :]
+    lidar, median = (
+        states[0][:, 2 : 2 + LIDAR_SECTORS],
+        states[0][:, 2 + LIDAR_SECTORS : 2 + 2 * LIDAR_SECTORS],
+    )
     np.testing.assert_array_equal(lidar, states[1][:, 2:])
     assert np.all(lidar <= median) and np.all((median >= 0) & (median <= LIDAR_RANGE))
+    degrees = np.expm1(states[0][:, 2 + 2 * LIDAR_SECTORS :].astype(np.float64)).reshape(30, *GRID_SHAPE)
+    assert np.all(degrees.sum(axis=(1, 2)) <= LIDAR_BEAMS + 1e-3)  # a beam returns once at most
+    ahead = degrees[:, 2:8]  # 0-3 m ahead
+    assert np.all(ahead[:, :, :5].sum(axis=(1, 2)) > 10) and np.all(ahead[:, :, 5:].sum(axis=(1, 2)) > 10)
     beams = np.full(LIDAR_BEAMS, 2.0)
     beams[3:6] = 0.3  # three of a sector's 15 beams meet a leaf
-    assert reduce_sectors(beams, "lidar")[0] == 0.3 and reduce_sectors(beams, "lidar_median")[0] == 2.0
+    assert reduce_scan(beams, "lidar")[0] == 0.3 and reduce_scan(beams, "lidar_median")[0] == 2.0
+
+
+def test_the_grid_counts_each_return_in_its_cell() -> None:
+    """By hand: returns at known places, on the grid of `LIDAR_GRID_X` x `LIDAR_GRID_Y` (0.5 x 0.4 m cells
+    from x = -1, y = -2), each weighing its scan's step in degrees; what falls outside is not counted."""
+    assert GRID_SHAPE == (10, 10) and len(STATE_FEATURES["lidar_grid"]) == 100
+    points = [(1.2, 0.01), (1.2, 0.01), (0.0, 1.0), (0.0, -0.3), (3.0, 1.0), (5.0, 0.0), (0.0, -2.5)]
+    x, y = np.array(points).T
+    angles, ranges = np.arctan2(y, x), np.hypot(x, y)
+    valid = np.ones(len(points), bool)
+    grid = occupancy_grid(angles, ranges, valid, step_deg=0.5)
+    expected = np.zeros(100)
+    expected[[4 * 10 + 5, 2 * 10 + 7, 2 * 10 + 4, 8 * 10 + 7]] = [1.0, 0.5, 0.5, 0.5]  # two returns in 45
+    np.testing.assert_allclose(grid, np.log1p(expected))
+    valid[0] = False  # an invalid return is not counted
+    assert np.expm1(occupancy_grid(angles, ranges, valid, 0.5))[45] == pytest.approx(0.5)
+    batch = occupancy_grid(angles, np.stack([ranges, ranges * 10]), np.stack([valid, valid]), 0.5)
+    assert batch.shape == (2, 100) and batch[1].sum() == 0  # scans stack, each its own grid
+
+
+def test_the_grid_does_not_depend_on_the_scans_resolution() -> None:
+    """A wall 1.2 m ahead, seen by the simulated lidar (1 degree) and by a real one at 0.25 degrees: in each
+    cell the degrees of scan differ by at most one of the coarser step."""
+    fine = np.deg2rad(np.arange(-134.875, 135, 0.25))
+    wall = lambda a: np.where(np.abs(a) < np.deg2rad(70), 1.2 / np.cos(a), LIDAR_RANGE)  # noqa: E731
+    coarse_grid = reduce_scan(wall(BEAM_ANGLES), "lidar_grid")
+    fine_grid = lidar_feature(fine, wall(fine), wall(fine) < LIDAR_RANGE, "lidar_grid")
+    assert np.abs(np.expm1(coarse_grid) - np.expm1(fine_grid)).max() <= 1.0 + 1e-9
+    assert np.expm1(coarse_grid).sum() > 50  # the wall is seen
 
 
 # -- levels of realism (`lidar.LIDAR_CLUTTER`, docs/lidar.md) -------------------------------------------
@@ -405,12 +452,19 @@ def test_the_recipe_swaps_its_lidar_feature(tmp_path) -> None:
     assert config["env"]["environment_state_features"] == ["lidar_median"]
     for collect in collect_argvs(args, config).values():
         assert collect[collect.index("--state-features") + 1] == "velocity,heading,displacement,lidar_median"
+    # lerobot-train reads the recipe's own copy of the config (`run` writes it), not the bundled one.
     flags = train_flags(args, config, "local/x", tmp_path)
-    assert '--env.state_features=["velocity","heading","displacement","lidar_median"]' in flags
-    assert '--env.environment_state_features=["lidar_median"]' in flags
+    assert f"--config_path={tmp_path / 'policy_config.json'}" in flags
+    assert config["policy"]["input_features"]["observation.environment_state"]["shape"] == [LIDAR_SECTORS]
+    grid = recipe_config(parse(["recipe", "--out", str(tmp_path), "--lidar-feature", "lidar_grid"]))
+    inputs = grid["policy"]["input_features"]
+    assert inputs["observation.environment_state"]["shape"] == [len(STATE_FEATURES["lidar_grid"])]
+    assert inputs["observation.state"]["shape"] == [5] and grid["env"]["environment_state_features"] == [
+        "lidar_grid"
+    ]
     default = parse(["recipe", "--out", str(tmp_path)])
     flags = train_flags(default, recipe_config(default), "x", tmp_path)
-    assert not any("state_features" in f or f.startswith("--seed") for f in flags)
+    assert not any(f.startswith("--seed") for f in flags) and "policy_configs/cpu-turn.json" in flags[0]
     seeded = parse(["recipe", "--out", str(tmp_path), "--train-seed", "7"])
     assert "--seed=7" in train_flags(seeded, recipe_config(seeded), "x", tmp_path)
     with pytest.raises(ValueError, match="holds no lidar"):

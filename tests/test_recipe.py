@@ -36,8 +36,8 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     dagger = recipe == "cpu-goal"  # one DAgger round on top, over the four tasks
     if dagger:
         argv += ["--dagger-rounds", "1", "--dagger-episodes", "2", "--dagger-steps", "2"]
-    if recipe == "cpu-turn":  # the robust lidar feature in place of the config's, through every stage
-        argv += ["--lidar-feature", "lidar_median"]
+    if recipe == "cpu-turn":  # the lidar grid in place of the config's sectors, through every stage
+        argv += ["--lidar-feature", "lidar_grid"]
     summary = _recipe(argv)
     tasks = RECIPES[recipe].tasks
     codes = [task_code(*task) for task in tasks]

@@ -1,13 +1,13 @@
-"""How much of the robot's lateral offset in its start lane, and of its distance to the lane's end, the 18
-lidar sectors tell, clean and realistic.
+"""How much of the robot's lateral offset in its start lane, and of its distance to the lane's end, the
+lidar's state features tell, clean and realistic.
 
 Drives ``in_row`` starts of seeded fields along the start row with a slow weave (so the offset varies), and
-at every step casts the realistic scan and the clean one from the same pose. Each scan is reduced to its
-sectors by the state's two lidar features (each sector's nearest return, ``lidar``, and its median,
-``lidar_median``) and by a low percentile of each sector's beams. A ridge regression from the sectors
-(clipped at 3 m) to the true offset, and another to the true distance to the start lane's end (where its
-nearer row ends; capped at `ROW_END_CAP`), each fitted on three quarters of the fields, is scored by R^2 on
-the other quarter.
+at every step casts the realistic scan and the clean one from the same pose. Each scan is reduced by the
+state's lidar features (each sector's nearest return, ``lidar``, its median, ``lidar_median``, and the
+bird's-eye grid, ``lidar_grid``) and by a low percentile of each sector's beams. A ridge regression from
+the reduced scan (clipped at 3) to the true offset, and another to the true distance to the start lane's
+end (where its nearer row ends; capped at `ROW_END_CAP`), each fitted on three quarters of the fields, is
+scored by R^2 on the other quarter.
 
     python tools/lidar_information.py [--fields 24]
 """
@@ -18,19 +18,21 @@ import json
 import numpy as np
 
 from lerobot_rowturn.sim.env import CornRowTurnEnv
-from lerobot_rowturn.sim.lidar import BEAMS_PER_SECTOR, LIDAR_SECTORS, Lidar, reduce_sectors
+from lerobot_rowturn.sim.lidar import BEAMS_PER_SECTOR, LIDAR_SECTORS, Lidar, reduce_scan
 
 FIRST_SEED = 900_000
 ROW_END_CAP = 3.0
 """The distance to the lane's end (m) is capped here: the turn needs it near, not far."""
 REDUCTIONS = {
-    "clean, nearest (lidar)": ("clean", lambda beams: reduce_sectors(beams, "lidar")),
-    "realistic, nearest (lidar)": ("realistic", lambda beams: reduce_sectors(beams, "lidar")),
+    "clean, nearest (lidar)": ("clean", lambda beams: reduce_scan(beams, "lidar")),
+    "realistic, nearest (lidar)": ("realistic", lambda beams: reduce_scan(beams, "lidar")),
     "realistic, 25th percentile": (
         "realistic",
         lambda beams: np.percentile(beams.reshape(LIDAR_SECTORS, BEAMS_PER_SECTOR), 25, axis=1),
     ),
-    "realistic, median (lidar_median)": ("realistic", lambda beams: reduce_sectors(beams, "lidar_median")),
+    "realistic, median (lidar_median)": ("realistic", lambda beams: reduce_scan(beams, "lidar_median")),
+    "clean, grid (lidar_grid)": ("clean", lambda beams: reduce_scan(beams, "lidar_grid")),
+    "realistic, grid (lidar_grid)": ("realistic", lambda beams: reduce_scan(beams, "lidar_grid")),
 }
 
 
@@ -43,7 +45,7 @@ def _held_out_r2(x: np.ndarray, y: np.ndarray, test: np.ndarray) -> float:
 
 
 def main(fields: int) -> dict[str, dict[str, float]]:
-    sectors: dict[str, list[np.ndarray]] = {name: [] for name in REDUCTIONS}
+    reduced: dict[str, list[np.ndarray]] = {name: [] for name in REDUCTIONS}
     offsets, to_end, field_ids = [], [], []
     for k in range(fields):
         env = CornRowTurnEnv(
@@ -66,7 +68,7 @@ def main(fields: int) -> dict[str, dict[str, float]]:
                 level: lidar.measure(model, data, rng) for level, lidar in lidars.items() if lidar is not None
             }
             for name, (level, reduce) in REDUCTIONS.items():
-                sectors[name].append(reduce(beams[level]))
+                reduced[name].append(reduce(beams[level]))
             offsets.append(info["pose"][1] - env.field.lane_y[task.start_lane])
             to_end.append(min(env.field.lane_end_x(task.start_lane) - info["pose"][0], ROW_END_CAP))
             field_ids.append(k)
@@ -77,7 +79,7 @@ def main(fields: int) -> dict[str, dict[str, float]]:
     test = np.array(field_ids) % 4 == 0
     targets = {"lateral_offset": np.array(offsets), "distance_to_row_end": np.array(to_end)}
     result = {
-        target: {name: round(_held_out_r2(np.array(x), y, test), 2) for name, x in sectors.items()}
+        target: {name: round(_held_out_r2(np.array(x), y, test), 2) for name, x in reduced.items()}
         for target, y in targets.items()
     }
     spread = {target: round(float(y.std()), 3) for target, y in targets.items()}

@@ -130,8 +130,8 @@ def add_lidar_clutter_argument(parser: argparse.ArgumentParser, stage_default: s
         "--lidar-clutter",
         choices=tuple(LIDAR_CLUTTER),
         default=None if stage_default else DEFAULT_LIDAR_CLUTTER,
-        help="the lidar's level of realism, for lidar or lidar_median in the state features: clean, the"
-        " stalks and ground alone; realistic adds leaves, weeds, dropouts and spurious returns"
+        help="the lidar's level of realism, for the lidar state features (lidar, lidar_median, lidar_grid):"
+        " clean, the stalks and ground alone; realistic adds leaves, weeds, dropouts and spurious returns"
         " (docs/lidar.md); default " + (stage_default or DEFAULT_LIDAR_CLUTTER),
     )
 

@@ -46,8 +46,11 @@ from lerobot_rowturn.constants import (
     IMAGE_SIZE,
     LIDAR_FEATURES,
     MAX_EPISODE_STEPS,
+    OBS_ENV_STATE,
     OBS_IMAGES,
+    OBS_STATE,
     RANDOM,
+    STATE_FEATURES,
 )
 from lerobot_rowturn.envs.cameras import NO_CAMERAS
 
@@ -163,8 +166,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--lidar-feature",
         choices=tuple(LIDAR_FEATURES),
-        help="the lidar state feature in place of the config's: lidar (each sector's nearest return) or"
-        " lidar_median (its median return, robust to leaves and weeds, docs/lidar.md); the stages in"
+        help="the lidar state feature in place of the config's: lidar (each sector's nearest return),"
+        " lidar_median (its median return, robust to leaves and weeds) or lidar_grid (the scan's"
+        " bird's-eye grid), docs/lidar.md; the policy's input shapes follow, in --out/policy_config.json,"
+        " which lerobot-train reads; the stages in"
         " --out/stages/ are reused by name, so a different feature needs a different --out (default: the"
         " config's)",
     )
@@ -179,7 +184,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def recipe_config(args: argparse.Namespace) -> dict[str, Any]:
-    """The recipe's bundled config, its lidar state feature replaced by ``--lidar-feature`` if given."""
+    """The recipe's bundled config, its lidar state feature replaced by ``--lidar-feature`` if given, with
+    the policy's input shapes to match."""
     from lerobot_rowturn.plugin.config import policy_config
 
     config = policy_config(args.config)
@@ -191,7 +197,23 @@ def recipe_config(args: argparse.Namespace) -> dict[str, Any]:
     for key in ("state_features", "environment_state_features"):
         if key in env:
             env[key] = [args.lidar_feature if f in LIDAR_FEATURES else f for f in env[key]]
+    moved = env.get("environment_state_features", [])
+    sizes = {
+        OBS_STATE: sum(len(STATE_FEATURES[f]) for f in env["state_features"] if f not in moved),
+        OBS_ENV_STATE: sum(len(STATE_FEATURES[f]) for f in moved),
+    }
+    for key, feature in config["policy"].get("input_features", {}).items():
+        if key in sizes:
+            feature["shape"] = [sizes[key]]
     return config
+
+
+def _config_path(args: argparse.Namespace) -> Path:
+    """The config ``lerobot-train`` reads: the bundled one, or the recipe's own copy (`recipe_config`,
+    written by `run`) where ``--lidar-feature`` changes it."""
+    from lerobot_rowturn.plugin.config import policy_config_path
+
+    return args.out / "policy_config.json" if args.lidar_feature else policy_config_path(args.config)
 
 
 def _cameras(config: dict[str, Any]) -> list[str]:
@@ -239,19 +261,12 @@ def collect_argvs(args: argparse.Namespace, config: dict[str, Any]) -> dict[str,
 
 def train_flags(args: argparse.Namespace, config: dict[str, Any], repo_id: str, dataset: Path) -> list[str]:
     """The ``lerobot-train`` flags (less the output folder's)."""
-    from lerobot_rowturn.plugin.config import policy_config_path
-
     return [
-        f"--config_path={policy_config_path(args.config)}",
+        f"--config_path={_config_path(args)}",
         f"--dataset.repo_id={repo_id}",
         f"--dataset.root={dataset}",
         "--dataset.video_backend=pyav",
         f"--env.lidar_clutter={_lidar_clutter(args, config)}",
-        *(
-            f"--env.{key}={json.dumps(config['env'][key], separators=(',', ':'))}"  # a config file's list
-            for key in ("state_features", "environment_state_features")
-            if args.lidar_feature and key in config["env"]
-        ),
         f"--policy.device={args.device}",
         f"--steps={args.steps or config['steps']}",
         f"--save_freq={args.save_freq or config['save_freq']}",
@@ -376,6 +391,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     )
 
     run_dir = out / "train"
+    if args.lidar_feature:
+        _config_path(args).write_text(json.dumps(config, indent=2))
     flags = train_flags(args, config, repo_id, dataset)
 
     def train() -> dict[str, Any]:

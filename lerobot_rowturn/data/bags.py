@@ -16,7 +16,7 @@ Each episode is resampled onto control ticks at ``fps`` from the start of its wi
 Times are the messages' header stamps (``stamps = "header"``, ``Twist`` has none and uses its receipt
 time) or the bag's receipt times (``"receipt"``). A message received more than ``max_gap_s`` after its
 header stamp is counted late. Images are resized to ``image_size``; a ``sensor_msgs/LaserScan`` is
-reduced to the lidar state features as the simulated lidar's (`lidar_sectors`).
+reduced to the lidar state features as the simulated lidar's (`lidar_feature`).
 
 What a real robot does not know (its world pose, the field, the task phase, lane and contacts, the true
 velocity, success) is written as unknown (`episodes.UNKNOWN_FIELDS`), never invented.
@@ -54,6 +54,7 @@ from lerobot_rowturn.constants import (
 )
 from lerobot_rowturn.constants import SOURCE_TELEOP_REAL as SOURCE
 from lerobot_rowturn.data.episodes import UNKNOWN_FIELDS, EpisodeWriter, unknown_value
+from lerobot_rowturn.lidar_grid import occupancy_grid
 
 MAPPINGS_DIR = Path(__file__).parent / "bag_mappings"
 """Mapping files shipped with the package, by name (``terrasentia``)."""
@@ -137,8 +138,8 @@ class BagMapping:
     imu: str | None = None
     """``sensor_msgs/Imu``, for the ``heading`` state feature."""
     lidar: str | None = None
-    """``sensor_msgs/LaserScan`` of a 2-D lidar scanning counter-clockwise, 0 rad ahead, for ``lidar`` and
-    ``lidar_median``."""
+    """``sensor_msgs/LaserScan`` of a 2-D lidar scanning counter-clockwise, 0 rad ahead, for the lidar state
+    features (`LIDAR_FEATURES`)."""
     marker: str | None = None
     """``std_msgs/Bool``: true starts an episode, false ends it."""
     ranges: tuple[tuple[float, float], ...] = ()
@@ -309,21 +310,24 @@ def _image(msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str,
     return cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA) if rgb.shape[:2] != (h, w) else rgb
 
 
-def lidar_sectors(
-    angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray, feature: str = "lidar"
-) -> np.ndarray:
-    """A scan's beams reduced to the lidar ``feature``'s value (`LIDAR_FEATURES`: the nearest valid return or
-    the median return, m) in each of the state's `LIDAR_SECTORS` equal sectors of `LIDAR_FOV_DEG`, right to
-    left, as the simulated lidar gives them: ranges capped at `LIDAR_RANGE`, an invalid beam reading it in
+def lidar_feature(angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray, feature: str) -> np.ndarray:
+    """A scan's beams reduced to the lidar ``feature`` (`LIDAR_FEATURES`) as the simulated lidar reduces
+    them: the nearest valid return or the median return (m) in each of the state's `LIDAR_SECTORS` equal
+    sectors of `LIDAR_FOV_DEG`, right to left, ranges capped at `LIDAR_RANGE`, an invalid beam reading it in
     the median (as a simulated beam without a return does), `LIDAR_RANGE` where a sector has no valid
-    return; beams outside the field of view are ignored."""
+    return; or the bird's-eye grid of the valid returns (`lidar_grid.occupancy_grid`, each weighing the
+    scan's angular step). Beams outside the field of view are ignored."""
     half, width = np.deg2rad(LIDAR_FOV_DEG) / 2, np.deg2rad(LIDAR_FOV_DEG) / LIDAR_SECTORS
+    step_deg = float(np.rad2deg(np.abs(np.median(np.diff(angles))))) if len(angles) > 1 else 1.0
     angles = np.angle(np.exp(1j * np.asarray(angles, np.float64)))  # wrapped to (-pi, pi]
     sector = np.floor((angles + half) / width).astype(np.int64)
     inside = (sector >= 0) & (sector < LIDAR_SECTORS)
     capped = np.where(valid, np.minimum(np.asarray(ranges, np.float64), LIDAR_RANGE), LIDAR_RANGE)
+    reduction = LIDAR_FEATURES[feature]
+    if reduction == "grid":
+        return occupancy_grid(angles, capped, valid & inside, step_deg)
     out = np.full(LIDAR_SECTORS, LIDAR_RANGE)
-    if LIDAR_FEATURES[feature] == "nearest":
+    if reduction == "nearest":
         use = valid & inside
         np.minimum.at(out, sector[use], capped[use])
         return out
@@ -333,10 +337,11 @@ def lidar_sectors(
 
 
 def _scan(msg: Any) -> np.ndarray:
+    """Every lidar feature of one ``LaserScan``, one after the other in `LIDAR_FEATURES`' order."""
     ranges = np.asarray(msg.ranges, np.float64)
     angles = msg.angle_min + msg.angle_increment * np.arange(len(ranges))
     valid = np.isfinite(ranges) & (ranges >= msg.range_min) & (ranges <= msg.range_max)
-    return np.stack([lidar_sectors(angles, ranges, valid, feature) for feature in LIDAR_FEATURES])
+    return np.concatenate([lidar_feature(angles, ranges, valid, feature) for feature in LIDAR_FEATURES])
 
 
 def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str, t: float) -> Any:
@@ -490,7 +495,10 @@ def _state(
             columns += [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]
         elif feature in LIDAR_FEATURES:
             assert lidar is not None
-            columns += list(lidar[:, list(LIDAR_FEATURES).index(feature)].T)
+            start = sum(
+                len(STATE_FEATURES[f]) for f in list(LIDAR_FEATURES)[: list(LIDAR_FEATURES).index(feature)]
+            )
+            columns += list(lidar[:, start : start + len(STATE_FEATURES[feature])].T)
         else:  # goal
             n = len(odo)
             columns += [np.full(n, 1.0 if m.direction == "left" else -1.0), np.full(n, float(m.rows_to_skip))]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import itertools
 import json
 from collections import Counter
 from functools import cache
@@ -21,6 +22,8 @@ import jinja2
 from lerobot_rowturn.constants import (
     LIDAR_FEATURES,
     LIDAR_FOV_DEG,
+    LIDAR_GRID_X,
+    LIDAR_GRID_Y,
     LIDAR_RANGE,
     LIDAR_SECTORS,
     OBS_ENV_STATE,
@@ -111,7 +114,18 @@ def state_docs() -> dict[str, tuple[str, str]]:
                 f" of std {lidar['LIDAR_NOISE']} m, {LIDAR_RANGE:g} m without a return",
             )
             for feature, reduction in LIDAR_FEATURES.items()
+            if reduction != "grid"
             for i in range(LIDAR_SECTORS)
+        },
+        **{
+            f"lidar_grid{i}": (
+                "log(1 + deg)",
+                f"2-D lidar's bird's-eye grid: log(1 + the degrees of scan returning) from {x0:g} to {x1:g} m"
+                f" ahead of the lidar, {y0:g} to {y1:g} m to its left (negative: right)",
+            )
+            for i, ((x0, x1), (y0, y1)) in enumerate(
+                itertools.product(itertools.pairwise(LIDAR_GRID_X), itertools.pairwise(LIDAR_GRID_Y))
+            )
         },
         "turn_sign": ("-", "the task: +1 turn left, -1 turn right"),
         "rows_to_skip": ("-", "the task: rows to skip"),

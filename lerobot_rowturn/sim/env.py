@@ -49,7 +49,7 @@ SOIL_RGB = (120, 95, 70)
 # the start row's frame (x along the rows, y to the left), integrated from the measured speed with a
 # per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
 # ``lidar``, ``lidar_median``: the 2-D lidar's nearest or median return (m) in each of its sectors, right
-# to left, both from the same scan (`sim.lidar`).
+# to left; ``lidar_grid``: the scan's bird's-eye grid; all from the same scan (`sim.lidar`).
 # ``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip.
 HEADING_INIT_NOISE = np.deg2rad(1.0)
 GYRO_BIAS = 0.003

@@ -4,7 +4,8 @@ A scan is `LIDAR_BEAMS` horizontal rays in the robot's frame, cast with `mujoco.
 collision geoms (group 3): the stalks, the ground (the site moves with the chassis, so a pitched or rolled
 scan can hit a bump) and nothing of the robot itself.
 The state holds each of `constants.LIDAR_SECTORS` equal sectors, right to left, reduced to one value:
-its nearest return (``lidar``) or its median one (``lidar_median``), `constants.LIDAR_FEATURES`.
+its nearest return (``lidar``) or its median one (``lidar_median``), or the scan's bird's-eye grid
+(``lidar_grid``, `lidar_grid.occupancy_grid`), `constants.LIDAR_FEATURES`.
 
 How much else the scan meets is a named level of `LIDAR_CLUTTER` (docs/lidar.md). ``clean``, the env's
 default, sees stalks and ground only, with range noise, as before the levels existed. ``realistic`` also
@@ -22,6 +23,7 @@ import mujoco
 import numpy as np
 
 from lerobot_rowturn.constants import LIDAR_FEATURES, LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
+from lerobot_rowturn.lidar_grid import occupancy_grid
 from lerobot_rowturn.sim.field import Field
 from lerobot_rowturn.sim.render import CORN_GROUP
 
@@ -30,6 +32,9 @@ LIDAR_NOISE = 0.02
 """Standard deviation (m) of each beam's range noise (the UST-10LX: +-40 mm accuracy)."""
 BEAMS_PER_SECTOR = 15
 LIDAR_BEAMS = LIDAR_SECTORS * BEAMS_PER_SECTOR
+_HALF_FOV = np.deg2rad(LIDAR_FOV_DEG) / 2
+BEAM_ANGLES = -_HALF_FOV + (np.arange(LIDAR_BEAMS) + 0.5) * (2 * _HALF_FOV / LIDAR_BEAMS)
+"""Each beam's angle (rad, 0 ahead, positive to the left): the centres of equal steps, right to left."""
 COLLISION_GROUP = 3
 LEAF_CLEARANCE = (0.30, 0.20)
 """Half length and half width (m) of the box about the robot's centre, in its frame, in which it has
@@ -101,11 +106,16 @@ DEFAULT_LIDAR_CLUTTER = "clean"
 NO_RETURN, STALK_OR_GROUND, LEAF, WEED, SPURIOUS, DROPPED = range(6)
 
 
-def reduce_sectors(beams: np.ndarray, feature: str) -> np.ndarray:
-    """A scan's ranges (..., `LIDAR_BEAMS`), right to left, reduced to the ``feature``'s value of each
-    sector (`constants.LIDAR_FEATURES`): (..., `LIDAR_SECTORS`)."""
+def reduce_scan(beams: np.ndarray, feature: str) -> np.ndarray:
+    """A scan's ranges (..., `LIDAR_BEAMS`), right to left, reduced to the lidar ``feature``
+    (`constants.LIDAR_FEATURES`): each sector's value (..., `LIDAR_SECTORS`) or the grid's cells."""
+    reduction = LIDAR_FEATURES[feature]
+    if reduction == "grid":
+        return occupancy_grid(
+            BEAM_ANGLES, beams, np.asarray(beams) < LIDAR_RANGE, LIDAR_FOV_DEG / LIDAR_BEAMS
+        )
     sectors = np.asarray(beams).reshape(*np.shape(beams)[:-1], LIDAR_SECTORS, BEAMS_PER_SECTOR)
-    return sectors.min(axis=-1) if LIDAR_FEATURES[feature] == "nearest" else np.median(sectors, axis=-1)
+    return sectors.min(axis=-1) if reduction == "nearest" else np.median(sectors, axis=-1)
 
 
 def lidar_clutter(level: str | LidarClutter) -> LidarClutter:
@@ -133,10 +143,7 @@ class Lidar:
             raise ValueError(f"the robot's MJCF has no site {SITE!r} for the lidar")
         self._body = int(model.site_bodyid[self._site])
         self.clutter = lidar_clutter(clutter)
-        half = np.deg2rad(LIDAR_FOV_DEG) / 2
-        # Beam centres of equal sectors, right (-half) to left (+half).
-        angles = -half + (np.arange(LIDAR_BEAMS) + 0.5) * (2 * half / LIDAR_BEAMS)
-        self._local = np.stack([np.cos(angles), np.sin(angles), np.zeros_like(angles)], axis=1)
+        self._local = np.stack([np.cos(BEAM_ANGLES), np.sin(BEAM_ANGLES), np.zeros(LIDAR_BEAMS)], axis=1)
         # Where a beam leaves `LEAF_CLEARANCE` (its range there), from the site's place in its body.
         offset, half_extent = model.site_pos[self._site][:2], np.array(LEAF_CLEARANCE)
         with np.errstate(divide="ignore"):
@@ -263,6 +270,6 @@ class Lidar:
     def sectors(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator, features: tuple[str, ...]
     ) -> dict[str, np.ndarray]:
-        """One measured scan (`measure`) reduced to each of the lidar ``features`` (`reduce_sectors`)."""
+        """One measured scan (`measure`) reduced to each of the lidar ``features`` (`reduce_scan`)."""
         beams = self.measure(model, data, rng)
-        return {feature: reduce_sectors(beams, feature) for feature in features}
+        return {feature: reduce_scan(beams, feature) for feature in features}
