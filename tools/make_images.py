@@ -1,10 +1,11 @@
 """Writes the docs' pictures into docs/: ``camera_views`` (the README's: the three camera views and a
 bird's-eye view, in three fields), ``corn_lod`` (full-detail corn against the distance level of detail,
 the same seeds and poses, with the pixel differences; prints the difference figures over a dozen fields)
-``env_speed`` (the cameras now against an earlier version's, whose views ``frames`` saved) and ``lidar``
-(docs/lidar.md: the clean and the realistic lidar from the same poses).
+``env_speed`` (the cameras now against an earlier version's, whose views ``frames`` saved), ``lidar``
+(docs/lidar.md: the clean and the realistic lidar from the same poses) and ``lidar_grid`` (the state's
+bird's-eye grid of those scans).
 
-    python tools/make_images.py [camera_views] [corn_lod] [lidar]
+    python tools/make_images.py [camera_views] [corn_lod] [lidar] [lidar_grid]
     PYTHONPATH=EARLIER_CHECKOUT python tools/make_images.py frames before.npz
     python tools/make_images.py env_speed before.npz
 """
@@ -154,6 +155,60 @@ def env_speed(before: str, fields: int = 12, steps: int = 60) -> dict:
     return figures
 
 
+def _lidar_poses(seed: int) -> tuple[CornRowTurnEnv, dict[str, tuple[float, float, float]]]:
+    """A field with the realistic lidar and four poses in and beyond its lane 2: row start, mid row, row
+    end, headland."""
+    env = CornRowTurnEnv(state_features=("lidar",), cameras="none", lidar_clutter="realistic")
+    env.reset(seed=seed, options={"initial_condition": "in_row", "start_lane": 2})
+    f, lane = env.field, env.task.start_lane
+    y, end = float(f.lane_y[lane]), f.lane_end_x(lane)
+    turn = 1.0 if env.task.direction == "left" else -1.0
+    return env, {
+        "row start": (0.4, y, 0.0),
+        "mid row": (end / 2, y, 0.0),
+        "row end": (end - 0.3, y, 0.0),
+        "headland": (end + 0.5, y + 0.2 * turn, turn * np.pi / 2),
+    }
+
+
+def lidar_grid(seed: int = 3) -> None:
+    """The state feature ``lidar_grid`` of the clean and the realistic scan from `lidar`'s four poses: each
+    cell's log(1 + degrees of scan returning), ahead up, left to the left, the robot at the white mark."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lerobot_rowturn.constants import LIDAR_GRID_X, LIDAR_GRID_Y
+    from lerobot_rowturn.lidar_grid import GRID_SHAPE
+    from lerobot_rowturn.sim import lidar as lidar_module
+
+    env, poses = _lidar_poses(seed)
+    scans = {"clean": lidar_module.Lidar(env.world.model, "clean"), "realistic": env.lidar}
+    rng = np.random.default_rng(seed)
+    fig, axes = plt.subplots(2, len(poses), figsize=(3.2 * len(poses), 7.4))
+    extent = (LIDAR_GRID_Y[-1], LIDAR_GRID_Y[0], LIDAR_GRID_X[0], LIDAR_GRID_X[-1])  # left on the left
+    for col, (name, pose) in enumerate(poses.items()):
+        env._place_robot(*pose)
+        for row, (level, scanner) in enumerate(scans.items()):
+            beams = scanner.measure(env.world.model, env.data, rng)
+            grid = lidar_module.reduce_scan(beams, "lidar_grid").reshape(GRID_SHAPE)
+            ax = axes[row, col]
+            image = ax.imshow(grid[::-1, ::-1], extent=extent, cmap="viridis", vmin=0, vmax=4)
+            ax.plot(0, 0, marker="^", color="white", markersize=9)
+            ax.set_title(f"{name}: {level}", fontsize=11)
+            ax.set_xlabel("left (m)", fontsize=9)
+            ax.set_ylabel("ahead (m)", fontsize=9)
+            ax.tick_params(labelsize=8)
+    fig.colorbar(image, ax=axes, shrink=0.6, label="log(1 + degrees of scan returning in the cell)")
+    fig.suptitle(
+        f"seed {seed}: the lidar_grid state feature, clean vs realistic lidar, same poses", fontsize=12
+    )
+    fig.savefig(OUT / "lidar_grid.png", dpi=80)
+    plt.close(fig)
+    env.close()
+
+
 def lidar(seed: int = 3) -> None:
     """The clean and the realistic scan (`sim.lidar.LIDAR_CLUTTER`) from the same four poses of one field
     (row start, mid row, row end, headland): each beam's return on a bird's-eye map of the stalks and
@@ -166,17 +221,8 @@ def lidar(seed: int = 3) -> None:
     from lerobot_rowturn.constants import LIDAR_FOV_DEG, LIDAR_RANGE, LIDAR_SECTORS
     from lerobot_rowturn.sim import lidar as lidar_module
 
-    env = CornRowTurnEnv(state_features=("lidar",), cameras="none", lidar_clutter="realistic")
-    env.reset(seed=seed, options={"initial_condition": "in_row", "start_lane": 2})
+    env, poses = _lidar_poses(seed)
     f, lane = env.field, env.task.start_lane
-    y, end = float(f.lane_y[lane]), f.lane_end_x(lane)
-    turn = 1.0 if env.task.direction == "left" else -1.0
-    poses = {
-        "row start": (0.4, y, 0.0),
-        "mid row": (end / 2, y, 0.0),
-        "row end": (end - 0.3, y, 0.0),
-        "headland": (end + 0.5, y + 0.2 * turn, turn * np.pi / 2),
-    }
     clean = lidar_module.Lidar(env.world.model, "clean")
     colours = {
         lidar_module.STALK_OR_GROUND: ("tab:blue", "stalk / ground"),
@@ -265,4 +311,10 @@ if __name__ == "__main__":
         {"frames": frames, "env_speed": env_speed}[names[0]](names[1])
     else:
         for name in names:
-            {"camera_views": camera_views, "corn_lod": corn_lod, "lidar": lidar}[name]()
+            pictures = {
+                "camera_views": camera_views,
+                "corn_lod": corn_lod,
+                "lidar": lidar,
+                "lidar_grid": lidar_grid,
+            }
+            pictures[name]()
