@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,11 @@ from lerobot_rowturn.cli.stages import STAGES
 def test_help_prints(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exit_:
         build_parser().parse_args([*argv, "--help"])
-    assert exit_.value.code == 0 and "usage: rowturn" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert exit_.value.code == 0 and "usage: rowturn" in text
+    # A default is stated once, and an unset one is not printed as "None".
+    flat = " ".join(text.split())
+    assert "(default: None)" not in flat and not re.search(r"\(default[^()]*\) \(default", flat)
 
 
 @pytest.mark.parametrize(

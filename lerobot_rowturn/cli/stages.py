@@ -41,6 +41,16 @@ STAGES = {
 }
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Each flag's default after its help, unless the help states it already or there is none (``None``)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "(default" in text or action.default is None or action.default is argparse.SUPPRESS:
+            return text
+        return super()._get_help_string(action)
+
+
 def add_stage(sub: Any, name: str) -> None:
     """Add stage ``name`` to the subparsers ``sub``, its module's docstring as its help (argparse expands
     ``%`` in a help string, so a literal one is doubled)."""
@@ -52,7 +62,7 @@ def add_stage(sub: Any, name: str) -> None:
         name,
         help=doc.splitlines()[0].replace("%", "%%") if doc else None,
         description=doc,
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     module.add_arguments(p)
     p.set_defaults(_run=module.run)

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from lerobot_rowturn.cli import options
+from lerobot_rowturn.cli.stages import HelpFormatter
 from lerobot_rowturn.constants import VIEW_ORDER
 from lerobot_rowturn.experts.teleop import KEYMAP, MAX_STEPS, TeleopSession
 
@@ -118,8 +119,8 @@ def require_display() -> None:
     )
 
 
-class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    pass
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, HelpFormatter):
+    """The stages' help, with the key map's line breaks kept."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
