@@ -33,13 +33,15 @@ LIDAR_GRID_X = tuple(round(-1.0 + 0.5 * i, 2) for i in range(11))
 """Edges (m) of the lidar grid's cells (``lidar_grid``) along the robot's forward axis, from the lidar."""
 LIDAR_GRID_Y = tuple(round(-2.0 + 0.4 * i, 2) for i in range(11))
 """Edges (m) of the lidar grid's cells across it, right (negative) to left."""
+LIDAR_GRID_SHAPE = (len(LIDAR_GRID_X) - 1, len(LIDAR_GRID_Y) - 1)
+"""The lidar grid's cells along and across the robot's forward axis."""
 STATE_FEATURES: dict[str, tuple[str, ...]] = {
     "velocity": ("v", "omega"),
     "heading": ("heading",),
     "displacement": ("dx", "dy"),
     "lidar": tuple(f"lidar{i}" for i in range(LIDAR_SECTORS)),
     "lidar_median": tuple(f"lidar_median{i}" for i in range(LIDAR_SECTORS)),
-    "lidar_grid": tuple(f"lidar_grid{i}" for i in range((len(LIDAR_GRID_X) - 1) * (len(LIDAR_GRID_Y) - 1))),
+    "lidar_grid": tuple(f"lidar_grid{i}" for i in range(LIDAR_GRID_SHAPE[0] * LIDAR_GRID_SHAPE[1])),
     "goal": ("turn_sign", "rows_to_skip"),
 }
 """What a robot's state (the env's ``agent_pos``, a dataset's ``observation.state``) can hold, in this

@@ -3,9 +3,7 @@ that the simulated lidar (`sim.lidar`) and a real robot's ``LaserScan`` (`data.b
 
 import numpy as np
 
-from lerobot_rowturn.constants import LIDAR_GRID_X, LIDAR_GRID_Y
-
-GRID_SHAPE = (len(LIDAR_GRID_X) - 1, len(LIDAR_GRID_Y) - 1)
+from lerobot_rowturn.constants import LIDAR_GRID_SHAPE, LIDAR_GRID_X, LIDAR_GRID_Y
 
 
 def _cell(edges: tuple[float, ...], values: np.ndarray) -> np.ndarray:
@@ -27,6 +25,6 @@ def occupancy_grid(angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray, st
     use = np.asarray(valid, bool) & (ix >= 0) & (iy >= 0)
     scans = ranges.reshape(-1, ranges.shape[-1]).shape[0]
     row = np.broadcast_to(np.arange(scans)[:, None], (scans, ranges.shape[-1])).reshape(ranges.shape)
-    degrees = np.zeros((scans, GRID_SHAPE[0] * GRID_SHAPE[1]))
-    np.add.at(degrees, (row[use], (ix * GRID_SHAPE[1] + iy)[use]), step_deg)
+    degrees = np.zeros((scans, LIDAR_GRID_SHAPE[0] * LIDAR_GRID_SHAPE[1]))
+    np.add.at(degrees, (row[use], (ix * LIDAR_GRID_SHAPE[1] + iy)[use]), step_deg)
     return np.log1p(degrees).reshape(*ranges.shape[:-1], -1)

@@ -9,12 +9,13 @@ import pytest
 from lerobot_rowturn.constants import (
     LIDAR_FEATURES,
     LIDAR_FOV_DEG,
+    LIDAR_GRID_SHAPE,
     LIDAR_RANGE,
     LIDAR_SECTORS,
     STATE_FEATURES,
 )
-from lerobot_rowturn.data.bags import lidar_feature
-from lerobot_rowturn.lidar_grid import GRID_SHAPE, occupancy_grid
+from lerobot_rowturn.data.bags import lidar_features
+from lerobot_rowturn.lidar_grid import occupancy_grid
 from lerobot_rowturn.sim.env import CornRowTurnEnv
 from lerobot_rowturn.sim.lidar import (
     BEAM_ANGLES,
@@ -108,18 +109,19 @@ def test_the_scan_tells_the_row_from_the_row_end() -> None:
 
 
 def test_a_real_scans_reduction_matches_the_simulated_one() -> None:
-    """`data.bags.lidar_feature` (a ROS ``LaserScan``) bins beams by angle; the simulator's beams per sector
+    """`data.bags.lidar_features` (a ROS ``LaserScan``) bins beams by angle; the simulator's beams per sector
     must give the same sectors, and the same grid."""
     angles = BEAM_ANGLES
     ranges = np.random.default_rng(0).uniform(0.1, 12.0, LIDAR_BEAMS)
     valid = np.random.default_rng(1).uniform(size=LIDAR_BEAMS) > 0.2
     valid[: 2 * BEAMS_PER_SECTOR] = False  # the two rightmost sectors return nothing
+    ranges[5 * BEAMS_PER_SECTOR : 6 * BEAMS_PER_SECTOR] = 1.0  # some returns inside the grid
     # The simulator's beams: a beam without a return reads LIDAR_RANGE.
     sim_beams = np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)
-    ranges[5 * BEAMS_PER_SECTOR : 6 * BEAMS_PER_SECTOR] = 1.0  # some returns inside the grid
-    sim_beams = np.where(valid, np.minimum(ranges, LIDAR_RANGE), LIDAR_RANGE)
+    reduced = lidar_features(angles, ranges, valid)
+    assert list(reduced) == list(LIDAR_FEATURES)
     for feature, reduction in LIDAR_FEATURES.items():
-        real = lidar_feature(angles, ranges, valid, feature)
+        real = reduced[feature]
         np.testing.assert_allclose(real, reduce_scan(sim_beams, feature), rtol=1e-12)
         if reduction != "grid":
             assert np.all(real[:2] == LIDAR_RANGE)
@@ -152,7 +154,9 @@ def test_the_median_and_grid_read_the_same_scan_and_the_median_shrugs_off_a_leaf
     )
     np.testing.assert_array_equal(lidar, states[1][:, 2:])
     assert np.all(lidar <= median) and np.all((median >= 0) & (median <= LIDAR_RANGE))
-    degrees = np.expm1(states[0][:, 2 + 2 * LIDAR_SECTORS :].astype(np.float64)).reshape(30, *GRID_SHAPE)
+    degrees = np.expm1(states[0][:, 2 + 2 * LIDAR_SECTORS :].astype(np.float64)).reshape(
+        30, *LIDAR_GRID_SHAPE
+    )
     assert np.all(degrees.sum(axis=(1, 2)) <= LIDAR_BEAMS + 1e-3)  # a beam returns once at most
     ahead = degrees[:, 2:8]  # 0-3 m ahead
     assert np.all(ahead[:, :, :5].sum(axis=(1, 2)) > 10) and np.all(ahead[:, :, 5:].sum(axis=(1, 2)) > 10)
@@ -164,7 +168,7 @@ def test_the_median_and_grid_read_the_same_scan_and_the_median_shrugs_off_a_leaf
 def test_the_grid_counts_each_return_in_its_cell() -> None:
     """By hand: returns at known places, on the grid of `LIDAR_GRID_X` x `LIDAR_GRID_Y` (0.5 x 0.4 m cells
     from x = -1, y = -2), each weighing its scan's step in degrees; what falls outside is not counted."""
-    assert GRID_SHAPE == (10, 10) and len(STATE_FEATURES["lidar_grid"]) == 100
+    assert LIDAR_GRID_SHAPE == (10, 10) and len(STATE_FEATURES["lidar_grid"]) == 100
     points = [(1.2, 0.01), (1.2, 0.01), (0.0, 1.0), (0.0, -0.3), (3.0, 1.0), (5.0, 0.0), (0.0, -2.5)]
     x, y = np.array(points).T
     angles, ranges = np.arctan2(y, x), np.hypot(x, y)
@@ -185,7 +189,7 @@ def test_the_grid_does_not_depend_on_the_scans_resolution() -> None:
     fine = np.deg2rad(np.arange(-134.875, 135, 0.25))
     wall = lambda a: np.where(np.abs(a) < np.deg2rad(70), 1.2 / np.cos(a), LIDAR_RANGE)  # noqa: E731
     coarse_grid = reduce_scan(wall(BEAM_ANGLES), "lidar_grid")
-    fine_grid = lidar_feature(fine, wall(fine), wall(fine) < LIDAR_RANGE, "lidar_grid")
+    fine_grid = lidar_features(fine, wall(fine), wall(fine) < LIDAR_RANGE, ["lidar_grid"])["lidar_grid"]
     assert np.abs(np.expm1(coarse_grid) - np.expm1(fine_grid)).max() <= 1.0 + 1e-9
     assert np.expm1(coarse_grid).sum() > 50  # the wall is seen
 
@@ -231,7 +235,7 @@ def test_the_clean_level_is_the_default_and_unchanged() -> None:
             model, data = default.world.model, default.data
             r1, r2 = np.random.default_rng(k), np.random.default_rng(k)
             np.testing.assert_array_equal(
-                default.lidar.sectors(model, data, r1, ("lidar",))["lidar"],
+                default.lidar.features(model, data, r1, ("lidar",))["lidar"],
                 _old_sectors(default.lidar, model, data, r2),
             )
             assert r1.bit_generator.state == r2.bit_generator.state

@@ -179,8 +179,7 @@ def lidar_grid(seed: int = 3) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from lerobot_rowturn.constants import LIDAR_GRID_X, LIDAR_GRID_Y
-    from lerobot_rowturn.lidar_grid import GRID_SHAPE
+    from lerobot_rowturn.constants import LIDAR_GRID_SHAPE, LIDAR_GRID_X, LIDAR_GRID_Y
     from lerobot_rowturn.sim import lidar as lidar_module
 
     env, poses = _lidar_poses(seed)
@@ -192,7 +191,7 @@ def lidar_grid(seed: int = 3) -> None:
         env._place_robot(*pose)
         for row, (level, scanner) in enumerate(scans.items()):
             beams = scanner.measure(env.world.model, env.data, rng)
-            grid = lidar_module.reduce_scan(beams, "lidar_grid").reshape(GRID_SHAPE)
+            grid = lidar_module.reduce_scan(beams, "lidar_grid").reshape(LIDAR_GRID_SHAPE)
             ax = axes[row, col]
             image = ax.imshow(grid[::-1, ::-1], extent=extent, cmap="viridis", vmin=0, vmax=4)
             ax.plot(0, 0, marker="^", color="white", markersize=9)

@@ -16,7 +16,7 @@ Each episode is resampled onto control ticks at ``fps`` from the start of its wi
 Times are the messages' header stamps (``stamps = "header"``, ``Twist`` has none and uses its receipt
 time) or the bag's receipt times (``"receipt"``). A message received more than ``max_gap_s`` after its
 header stamp is counted late. Images are resized to ``image_size``; a ``sensor_msgs/LaserScan`` is
-reduced to the lidar state features as the simulated lidar's (`lidar_feature`).
+reduced to the lidar state features as the simulated lidar's (`lidar_features`).
 
 What a real robot does not know (its world pose, the field, the task phase, lane and contacts, the true
 velocity, success) is written as unknown (`episodes.UNKNOWN_FIELDS`), never invented.
@@ -310,38 +310,44 @@ def _image(msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str,
     return cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA) if rgb.shape[:2] != (h, w) else rgb
 
 
-def lidar_feature(angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray, feature: str) -> np.ndarray:
-    """A scan's beams reduced to the lidar ``feature`` (`LIDAR_FEATURES`) as the simulated lidar reduces
-    them: the nearest valid return or the median return (m) in each of the state's `LIDAR_SECTORS` equal
-    sectors of `LIDAR_FOV_DEG`, right to left, ranges capped at `LIDAR_RANGE`, an invalid beam reading it in
-    the median (as a simulated beam without a return does), `LIDAR_RANGE` where a sector has no valid
-    return; or the bird's-eye grid of the valid returns (`lidar_grid.occupancy_grid`, each weighing the
-    scan's angular step). Beams outside the field of view are ignored."""
+def lidar_features(
+    angles: np.ndarray, ranges: np.ndarray, valid: np.ndarray, features: Iterable[str] = LIDAR_FEATURES
+) -> dict[str, np.ndarray]:
+    """A scan's beams reduced to each lidar feature of ``features`` (`LIDAR_FEATURES`) as the simulated
+    lidar reduces them: the nearest valid return or the median return (m) in each of the state's
+    `LIDAR_SECTORS` equal sectors of `LIDAR_FOV_DEG`, right to left, ranges capped at `LIDAR_RANGE`, an
+    invalid beam reading it in the median (as a simulated beam without a return does), `LIDAR_RANGE` where a
+    sector has no valid return; or the bird's-eye grid of the valid returns (`lidar_grid.occupancy_grid`,
+    each weighing the scan's angular step). Beams outside the field of view are ignored."""
     half, width = np.deg2rad(LIDAR_FOV_DEG) / 2, np.deg2rad(LIDAR_FOV_DEG) / LIDAR_SECTORS
     step_deg = float(np.rad2deg(np.abs(np.median(np.diff(angles))))) if len(angles) > 1 else 1.0
     angles = np.angle(np.exp(1j * np.asarray(angles, np.float64)))  # wrapped to (-pi, pi]
     sector = np.floor((angles + half) / width).astype(np.int64)
     inside = (sector >= 0) & (sector < LIDAR_SECTORS)
+    seen = np.asarray(valid, bool) & inside
     capped = np.where(valid, np.minimum(np.asarray(ranges, np.float64), LIDAR_RANGE), LIDAR_RANGE)
-    reduction = LIDAR_FEATURES[feature]
-    if reduction == "grid":
-        return occupancy_grid(angles, capped, valid & inside, step_deg)
-    out = np.full(LIDAR_SECTORS, LIDAR_RANGE)
-    if reduction == "nearest":
-        use = valid & inside
-        np.minimum.at(out, sector[use], capped[use])
-        return out
-    for k in np.unique(sector[inside & valid]):
-        out[k] = np.median(capped[inside & (sector == k)])
-    return out
+    reduced = {}
+    for feature in features:
+        reduction = LIDAR_FEATURES[feature]
+        if reduction == "grid":
+            reduced[feature] = occupancy_grid(angles, capped, seen, step_deg)
+            continue
+        values = np.full(LIDAR_SECTORS, LIDAR_RANGE)
+        if reduction == "nearest":
+            np.minimum.at(values, sector[seen], capped[seen])
+        else:
+            for k in np.unique(sector[seen]):
+                values[k] = np.median(capped[inside & (sector == k)])
+        reduced[feature] = values
+    return reduced
 
 
-def _scan(msg: Any) -> np.ndarray:
-    """Every lidar feature of one ``LaserScan``, one after the other in `LIDAR_FEATURES`' order."""
+def _scan(msg: Any) -> dict[str, np.ndarray]:
+    """Every lidar feature of one ``LaserScan``, by name."""
     ranges = np.asarray(msg.ranges, np.float64)
     angles = msg.angle_min + msg.angle_increment * np.arange(len(ranges))
     valid = np.isfinite(ranges) & (ranges >= msg.range_min) & (ranges <= msg.range_max)
-    return np.concatenate([lidar_feature(angles, ranges, valid, feature) for feature in LIDAR_FEATURES])
+    return lidar_features(angles, ranges, valid)
 
 
 def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str, t: float) -> Any:
@@ -478,9 +484,14 @@ def _nearest(times: np.ndarray, ticks: np.ndarray, max_gap: float) -> tuple[np.n
 
 
 def _state(
-    names: Sequence[str], odo: np.ndarray, imu: np.ndarray | None, lidar: np.ndarray | None, m: BagMapping
+    names: Sequence[str],
+    odo: np.ndarray,
+    imu: np.ndarray | None,
+    lidar: dict[str, np.ndarray] | None,
+    m: BagMapping,
 ) -> np.ndarray:
-    """The state at each kept tick from odometry rows (v, omega, x, y, yaw), IMU yaws and lidar sectors."""
+    """The state at each kept tick from odometry rows (v, omega, x, y, yaw), IMU yaws and the lidar
+    features (`lidar_features`, each of shape (ticks, values))."""
     columns = []
     for feature in STATE_FEATURES:
         if feature not in names:
@@ -495,10 +506,7 @@ def _state(
             columns += [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]
         elif feature in LIDAR_FEATURES:
             assert lidar is not None
-            start = sum(
-                len(STATE_FEATURES[f]) for f in list(LIDAR_FEATURES)[: list(LIDAR_FEATURES).index(feature)]
-            )
-            columns += list(lidar[:, start : start + len(STATE_FEATURES[feature])].T)
+            columns += list(lidar[feature].T)
         else:  # goal
             n = len(odo)
             columns += [np.full(n, 1.0 if m.direction == "left" else -1.0), np.full(n, float(m.rows_to_skip))]
@@ -541,7 +549,10 @@ def _resample(bag: _Bag, window: tuple[int, int], report: ImportReport) -> dict[
         )
     odo = np.asarray(streams[m.odometry].values, np.float64)[picks[m.odometry][keep]]
     imu = np.asarray(streams[m.imu].values, np.float64)[picks[m.imu][keep]] if m.imu else None
-    lidar = np.asarray(streams[m.lidar].values, np.float64)[picks[m.lidar][keep]] if m.lidar else None
+    lidar = None
+    if m.lidar:
+        scans = [streams[m.lidar].values[i] for i in picks[m.lidar][keep]]
+        lidar = {feature: np.stack([scan[feature] for scan in scans]) for feature in LIDAR_FEATURES}
     command = np.asarray(streams[m.command].values, np.float32)[order[held[keep]]]
     images = {cam: [streams[topic].values[i] for i in picks[topic][keep]] for cam, topic in m.cameras.items()}
     return {

@@ -578,7 +578,7 @@ class CornRowTurnEnv(gym.Env):
             "goal": [1.0 if self._task.direction == "left" else -1.0, float(self._task.rows_to_skip)],
         }
         if self.lidar is not None:
-            parts.update(self.lidar.sectors(self._world.model, self.data, rng, self._lidar_features))
+            parts.update(self.lidar.features(self._world.model, self.data, rng, self._lidar_features))
         state = np.concatenate([parts[f] for f in self.state_features]).astype(np.float32)
         if not self.cameras:
             return {"agent_pos": state}

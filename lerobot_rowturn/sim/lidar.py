@@ -135,7 +135,7 @@ def lidar_clutter_record(clutter: LidarClutter) -> str | dict[str, Any]:
 
 
 class Lidar:
-    """Casts the scan of one model's lidar; `sectors` gives the state's lidar features."""
+    """Casts the scan of one model's lidar; `features` gives the state's lidar features."""
 
     def __init__(self, model: mujoco.MjModel, clutter: str | LidarClutter = DEFAULT_LIDAR_CLUTTER) -> None:
         self._site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, SITE)
@@ -267,7 +267,7 @@ class Lidar:
         self.sources = np.where(spurious, SPURIOUS, sources).astype(np.int8)
         return np.clip(noisy, 0.0, LIDAR_RANGE)
 
-    def sectors(
+    def features(
         self, model: mujoco.MjModel, data: mujoco.MjData, rng: np.random.Generator, features: tuple[str, ...]
     ) -> dict[str, np.ndarray]:
         """One measured scan (`measure`) reduced to each of the lidar ``features`` (`reduce_scan`)."""
