@@ -181,6 +181,11 @@ class BagMapping:
         if self.stamps not in STAMPS:
             raise bad(f"[resample] stamps must be one of {list(STAMPS)}, got {self.stamps!r}")
 
+    @property
+    def lidar_features(self) -> tuple[str, ...]:
+        """The lidar state features (`LIDAR_FEATURES`) of the state, the ones each scan is reduced to."""
+        return tuple(f for f in LIDAR_FEATURES if f in self.state_features)
+
     @classmethod
     def load(cls, path_or_name: str | Path) -> BagMapping:
         """Read a mapping file, or a shipped one by name (`MAPPINGS_DIR`)."""
@@ -342,17 +347,17 @@ def lidar_features(
     return reduced
 
 
-def _scan(msg: Any) -> dict[str, np.ndarray]:
-    """Every lidar feature of one ``LaserScan``, by name."""
+def _scan(msg: Any, features: Iterable[str]) -> dict[str, np.ndarray]:
+    """One ``LaserScan`` reduced to the lidar ``features``, by name."""
     ranges = np.asarray(msg.ranges, np.float64)
     angles = msg.angle_min + msg.angle_increment * np.arange(len(ranges))
     valid = np.isfinite(ranges) & (ranges >= msg.range_min) & (ranges <= msg.range_max)
-    return lidar_features(angles, ranges, valid)
+    return lidar_features(angles, ranges, valid, features)
 
 
-def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, topic: str, t: float) -> Any:
+def _value(role: str, msg: Any, msgtype: str, m: BagMapping, bag: Path, topic: str, t: float) -> Any:
     if role == "camera":
-        return _image(msg, msgtype, size, bag, topic, t)
+        return _image(msg, msgtype, m.image_size, bag, topic, t)
     if role == "command":
         twist = msg.twist if msgtype.endswith("TwistStamped") else msg
         return (float(twist.linear.x), float(twist.angular.z))
@@ -368,7 +373,7 @@ def _value(role: str, msg: Any, msgtype: str, size: tuple[int, int], bag: Path, 
     if role == "imu":
         return _yaw(msg.orientation)
     if role == "lidar":
-        return _scan(msg)
+        return _scan(msg, m.lidar_features)
     return bool(msg.data)
 
 
@@ -442,7 +447,7 @@ class _Bag:
                         roles[conn.topic][0],
                         msg,
                         conn.msgtype,
-                        m.image_size,
+                        m,
                         self.path,
                         conn.topic,
                         self.seconds(t),
@@ -552,7 +557,7 @@ def _resample(bag: _Bag, window: tuple[int, int], report: ImportReport) -> dict[
     lidar = None
     if m.lidar:
         scans = [streams[m.lidar].values[i] for i in picks[m.lidar][keep]]
-        lidar = {feature: np.stack([scan[feature] for scan in scans]) for feature in LIDAR_FEATURES}
+        lidar = {feature: np.stack([scan[feature] for scan in scans]) for feature in m.lidar_features}
     command = np.asarray(streams[m.command].values, np.float32)[order[held[keep]]]
     images = {cam: [streams[topic].values[i] for i in picks[topic][keep]] for cam, topic in m.cameras.items()}
     return {
