@@ -146,7 +146,8 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     argv = [
         *("dagger", "--policy.path", str(checkpoint), "--dataset-root", str(base), "--repo-id", REPO),
         *("--out", str(out), "--rounds", "1", "--episodes-per-round", "2", "--seed", "900"),
-        *("--train-steps", "2", "--eval-episodes", "1", "--eval-seed", "7000", "--max-steps", "12", *TASKS),
+        *("--train-steps", "2", "--train-lr", "2e-5"),
+        *("--eval-episodes", "1", "--eval-seed", "7000", "--max-steps", "12", *TASKS),
     ]
     summary = _rowturn(argv)
 
@@ -176,6 +177,9 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     train_config = json.loads((new / "train_config.json").read_text())
     assert train_config["policy"]["pretrained_path"] == str(checkpoint)
     assert train_config["dataset"]["root"] == str(out / "dataset") and train_config["steps"] == 2
+    base_lr = json.loads((checkpoint / "train_config.json").read_text())["optimizer"]["lr"]
+    assert base_lr != 2e-5  # the fine-tuning's own peak learning rate, in its optimiser and policy config
+    assert train_config["optimizer"]["lr"] == train_config["policy"]["optimizer_lr"] == 2e-5
     from safetensors.numpy import load_file
 
     (normalizer,) = new.glob("policy_preprocessor_step_*_normalizer_processor.safetensors")
@@ -214,5 +218,13 @@ def test_dagger_refuses_several_tasks_for_a_policy_blind_to_the_goal(tmp_path):
     argv = ["dagger", "--policy.path", str(checkpoint), "--dataset-root", str(dataset), "--repo-id", REPO]
     argv += ["--out", str(tmp_path / "out"), *TASKS]
     with pytest.raises(ValueError, match="4 tasks need a policy that reads the goal"):
+        _rowturn(argv)
+    assert not (tmp_path / "out").exists()
+
+
+def test_dagger_refuses_a_learning_rate_that_is_not_positive(tmp_path):
+    argv = ["dagger", "--policy.path", str(tmp_path / "policy"), "--dataset-root", str(tmp_path / "data")]
+    argv += ["--repo-id", REPO, "--out", str(tmp_path / "out"), "--train-lr", "0"]
+    with pytest.raises(ValueError, match="--train-lr must be > 0"):
         _rowturn(argv)
     assert not (tmp_path / "out").exists()

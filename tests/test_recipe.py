@@ -3,6 +3,7 @@ features and image size, conversion, stock ``lerobot-train`` from the recipe's c
 through stock ``lerobot-eval``."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -36,6 +37,7 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     dagger = recipe == "cpu-goal"  # one DAgger round on top, over the four tasks
     if dagger:
         argv += ["--dagger-rounds", "1", "--dagger-episodes", "2", "--dagger-steps", "2"]
+        argv += ["--dagger-lr", "5e-5"]
     if recipe == "cpu-turn":  # the lidar grid in place of the config's sectors, through every stage
         argv += ["--lidar-feature", "lidar_grid"]
     summary = _recipe(argv)
@@ -107,6 +109,8 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
             (out / "dagger/train/round_01/checkpoints/last").resolve() / "pretrained_model"
         )
         assert [r["round"] for r in summary["dagger_rounds"]] == [0, 1]
+        fine_tuned = json.loads((Path(summary["checkpoint"]) / "train_config.json").read_text())
+        assert fine_tuned["policy"]["optimizer_lr"] == fine_tuned["optimizer"]["lr"] == 5e-5
         assert len(list((out / "dagger/raw/round_01").glob("dagger-*"))) == 2
         for code in codes:
             records = [

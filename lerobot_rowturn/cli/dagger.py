@@ -63,6 +63,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes-per-round", type=int, default=20, help="policy rollouts per round")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="first rollout seed")
     parser.add_argument("--train-steps", type=int, default=2000, help="fine-tuning steps per round")
+    parser.add_argument(
+        "--train-lr",
+        type=float,
+        help="the fine-tuning's peak learning rate, reached after the checkpoint's warm-up and decayed by its"
+        " schedule over --train-steps (default: the checkpoint's optimizer_lr)",
+    )
     parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per round")
     parser.add_argument("--eval-seed", type=int, default=DEFAULT_EVAL_SEED, help="first held-out seed")
     parser.add_argument(
@@ -105,6 +111,8 @@ def _check(args: argparse.Namespace) -> None:
     for name in ("rounds", "episodes_per_round", "train_steps", "eval_episodes", "max_steps", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1")
+    if args.train_lr is not None and not args.train_lr > 0:
+        raise ValueError("--train-lr must be > 0")
     if not 0 <= args.beta <= 1 or not 0 <= args.beta_decay <= 1:
         raise ValueError("--beta and --beta-decay must be in [0, 1]")
     if args.seed < 0 or args.eval_seed < 0:
@@ -280,9 +288,12 @@ def convert_argv(dataset: Path) -> list[str]:
     return argv
 
 
-def train_flags(checkpoint: Path, repo_id: str, dataset: Path, steps: int, device: str) -> list[str]:
+def train_flags(
+    checkpoint: Path, repo_id: str, dataset: Path, steps: int, device: str, lr: float | None = None
+) -> list[str]:
     """Stock ``lerobot-train`` fine-tuning from ``checkpoint``: its training config (batch size, optimiser,
-    env), its weights and policy config (``--policy.path``), on ``dataset``; no in-training evaluation."""
+    env), its weights and policy config (``--policy.path``; ``lr``: its ``optimizer_lr`` replaced), on
+    ``dataset``; no in-training evaluation."""
     return [
         f"--config_path={checkpoint / 'train_config.json'}",
         f"--policy.path={checkpoint}",
@@ -296,6 +307,7 @@ def train_flags(checkpoint: Path, repo_id: str, dataset: Path, steps: int, devic
         "--env_eval_freq=0",
         "--resume=false",
         "--wandb.enable=false",
+        *([f"--policy.optimizer_lr={lr}"] if lr is not None else []),
     ]
 
 
@@ -409,7 +421,7 @@ def _round(
     argv += convert_argv(dataset)
     appended = stage(out, f"{name}_convert", lambda: _append(argv, dataset, seeds, raw))
     run_dir = out / "train" / name
-    flags = train_flags(checkpoint, args.repo_id, dataset, args.train_steps, args.device)
+    flags = train_flags(checkpoint, args.repo_id, dataset, args.train_steps, args.device, args.train_lr)
 
     def train() -> dict[str, Any]:
         command = lerobot_train(run_dir, flags, out / f"train_{name}.log", resume=True)

@@ -164,6 +164,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--dagger-steps", type=int, default=2000, help="fine-tuning steps of each DAgger round"
     )
     parser.add_argument(
+        "--dagger-lr",
+        type=float,
+        help="peak learning rate of each DAgger fine-tuning (default: the trained policy's optimizer_lr)",
+    )
+    parser.add_argument(
         "--lidar-feature",
         choices=tuple(LIDAR_FEATURES),
         help="the lidar state feature in place of the config's: lidar (each sector's nearest return),"
@@ -293,6 +298,8 @@ def dagger_argv(args: argparse.Namespace, config: dict[str, Any], checkpoint: st
     argv += ["--eval-episodes", str(args.eval_episodes), "--eval-seed", str(args.eval_seed)]
     argv += ["--max-steps", str(args.eval_episode_length), "--initial-condition", RANDOM]
     argv += [*recipe.task_argv(), "--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
+    if args.dagger_lr is not None:
+        argv += ["--train-lr", str(args.dagger_lr)]
     return [*argv, "--workers", str(args.workers), "--device", args.device]
 
 
