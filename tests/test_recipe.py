@@ -129,3 +129,20 @@ def test_recipe_refuses_held_out_seeds_inside_the_training_seeds(tmp_path, capsy
     assert main(["recipe", "--out", str(tmp_path), "--eval-seed", str(seed)]) == 2
     assert "overlaps the dart training seeds" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_recipe_refuses_a_dagger_learning_rate_that_is_not_positive_before_any_stage(tmp_path):
+    with pytest.raises(ValueError, match="--dagger-lr must be > 0"):
+        _recipe(
+            [
+                "--out",
+                str(tmp_path / "out"),
+                "--config",
+                "cpu-goal",
+                "--dagger-rounds",
+                "1",
+                "--dagger-lr",
+                "0",
+            ]
+        )
+    assert not (tmp_path / "out").exists()

@@ -324,6 +324,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--steps, --save-freq and --eval-freq must be >= 1")
     if args.dagger_rounds < 0:
         raise ValueError("--dagger-rounds must be >= 0")
+    if args.dagger_lr is not None and not args.dagger_lr > 0:  # refused now, not after the training
+        raise ValueError("--dagger-lr must be > 0")
     if args.dagger_episodes is None:
         args.dagger_episodes = DAGGER_EPISODES_PER_TASK * len(recipe.tasks)
 
