@@ -10,9 +10,10 @@ probability ``beta * beta_decay^(r-1)`` per episode or per step), recorded as ra
 ``dagger`` (executed ``command``: the policy's, ``action``: the MPC's); appends them to a copy of the
 training dataset (``rowturn convert --append``, the dataset's own state, environment state, cameras and
 extras); fine-tunes with stock ``lerobot-train`` initialised from the current checkpoint
-(``--policy.path``, the checkpoint's ``train_config.json`` otherwise, ``--train-steps`` steps: LeRobot
-then recomputes the normalisation from the aggregated dataset's stats); and evaluates the new checkpoint
-on the same held-out seeds. A policy that reads no camera is rolled out without cameras (physics speed).
+(``--policy.path``, the checkpoint's ``train_config.json`` otherwise, ``--train-steps`` steps), in the
+checkpoint's own normalisation by default (``--normalization``: LeRobot would recompute it from the
+aggregated dataset's stats, which the rollouts widen); and evaluates the new checkpoint on the same
+held-out seeds. A policy that reads no camera is rolled out without cameras (physics speed).
 
 Every step of every round is a cached stage under ``--out`` (``stages/``): a rerun reuses what finished,
 skips rollouts already on disk, appends no episode twice and resumes training from its last checkpoint.
@@ -46,6 +47,9 @@ DEFAULT_SEED = 8_000_000
 """First rollout seed: clear of `recipe.TRAIN_SEEDS` and of the recipes' held-out seeds."""
 ROUND_FIELDS = ("round", "success_rate", "success_ci95", "episodes", "by_task", "by_initial_condition")
 """What the printed summary gives of each round (``dagger.json`` has the whole row)."""
+NORMALIZATIONS = ("checkpoint", "dataset")
+"""``--normalization`` choices, the default first: the round-0 weights of the seed-2 cpu-goal run went from
+45/80 to 32/80 validation episodes given the aggregated dataset's statistics alone (docs/dagger.md)."""
 DEFAULT_EVAL_SEED = 5_000_000
 """The ``cpu-turn`` recipe's held-out seeds, so that round 0 can be read beside its learning curve."""
 
@@ -68,6 +72,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         help="the fine-tuning's peak learning rate, reached after the checkpoint's warm-up and decayed by its"
         " schedule over --train-steps (default: the checkpoint's optimizer_lr)",
+    )
+    parser.add_argument(
+        "--normalization",
+        choices=NORMALIZATIONS,
+        default=NORMALIZATIONS[0],
+        help="what the fine-tuning normalises with: the statistics of the checkpoint it starts from"
+        " (through a view of the aggregated dataset whose meta/stats.json holds them; the dataset keeps its"
+        " own) or the aggregated dataset's (stock lerobot-train's choice for a --policy.path)",
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per round")
     parser.add_argument("--eval-seed", type=int, default=DEFAULT_EVAL_SEED, help="first held-out seed")
@@ -311,6 +323,32 @@ def train_flags(
     ]
 
 
+def training_view(dataset: Path, checkpoint: Path, view: Path) -> dict[str, Any]:
+    """Write at ``view`` a LeRobotDataset that is ``dataset`` (its files linked, never copied) but for
+    ``meta/stats.json``: the statistics ``checkpoint`` normalises with, the dataset's for the features and
+    statistics it has none of; so stock ``lerobot-train`` fine-tunes in the checkpoint's normalisation."""
+    from lerobot_rowturn.data.atomic import remove_stale, swap, workspace
+    from lerobot_rowturn.evaluation.policy import normalization_stats
+
+    stats = json.loads((dataset / "meta" / "stats.json").read_text())
+    kept = normalization_stats(checkpoint)
+    for feature, values in kept.items():
+        stats[feature] = {**stats.get(feature, {}), **values}
+    remove_stale(view)
+    view.parent.mkdir(parents=True, exist_ok=True)
+    with workspace(view) as work:
+        for entry in dataset.iterdir():
+            if entry.name != "meta":
+                (work / entry.name).symlink_to(entry.absolute())
+        (work / "meta").mkdir()
+        for entry in (dataset / "meta").iterdir():
+            if entry.name != "stats.json":
+                (work / "meta" / entry.name).symlink_to(entry.absolute())
+        (work / "meta" / "stats.json").write_text(json.dumps(stats, indent=4) + "\n")
+        swap(work, view)
+    return {"dataset": str(dataset), "view": str(view), "stats_of": str(checkpoint), "features": sorted(kept)}
+
+
 def _dataset_episodes(dataset: Path) -> int:
     return int(json.loads((dataset / "meta" / "info.json").read_text())["total_episodes"])
 
@@ -421,7 +459,12 @@ def _round(
     argv += convert_argv(dataset)
     appended = stage(out, f"{name}_convert", lambda: _append(argv, dataset, seeds, raw))
     run_dir = out / "train" / name
-    flags = train_flags(checkpoint, args.repo_id, dataset, args.train_steps, args.device, args.train_lr)
+    trained_on = dataset
+    if args.normalization == "checkpoint":
+        trained_on = out / "train_datasets" / name
+        view = stage(out, f"{name}_view", lambda: training_view(dataset, checkpoint, trained_on))
+        stages[f"{name}_view"] = view
+    flags = train_flags(checkpoint, args.repo_id, trained_on, args.train_steps, args.device, args.train_lr)
 
     def train() -> dict[str, Any]:
         command = lerobot_train(run_dir, flags, out / f"train_{name}.log", resume=True)

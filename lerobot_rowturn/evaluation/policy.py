@@ -73,6 +73,25 @@ def checkpoint_env(policy_path: Path) -> dict[str, Any]:
         raise ValueError(f"{config} is not valid JSON: {e}") from None
 
 
+def normalization_stats(policy_path: Path) -> dict[str, dict[str, list[float]]]:
+    """The statistics the checkpoint's preprocessor normalises its features with (its normaliser step's state
+    file), in the form of a dataset's ``meta/stats.json``: ``{feature: {statistic: values}}``."""
+    from safetensors.numpy import load_file
+
+    preprocessor = Path(policy_path) / "policy_preprocessor.json"
+    steps = json.loads(preprocessor.read_text())["steps"] if preprocessor.is_file() else []
+    normalizers = [s for s in steps if s.get("registry_name") == "normalizer_processor"]
+    if not normalizers:
+        raise ValueError(f"{policy_path} has no normaliser statistics (no normalizer_processor step)")
+    features = normalizers[0]["config"]["features"]
+    stats: dict[str, dict[str, list[float]]] = {}
+    for key, values in load_file(Path(policy_path) / normalizers[0]["state_file"]).items():
+        feature, _, statistic = key.rpartition(".")
+        if feature in features:
+            stats.setdefault(feature, {})[statistic] = values.tolist()
+    return stats
+
+
 def reads_images(policy_path: Path) -> bool:
     """Whether the checkpoint's inputs include a camera image."""
     config = json.loads((Path(policy_path) / "config.json").read_text())
