@@ -4,6 +4,7 @@ without a policy."""
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -73,6 +74,29 @@ def test_labeller_executes_the_learner_and_records_the_expert_and_mixes_by_beta(
     assert 0 < sum(mixed) < 40 and mixed == [d.command is None for d in _labelled(0.5, "step", steps=40)[0]]
     with pytest.raises(ValueError, match="beta"):
         DaggerLabeller(MPCController(), learner, 0, beta=1.5)
+
+
+def test_takeover_records_only_the_experts_steps_from_where_the_learner_left_it(tmp_path):
+    from lerobot_rowturn.data.recording import run_episode
+
+    env = CornRowTurnEnv(cameras="none", initial_condition="in_row")
+    learner = _Constant([0.1, 0.3])
+    labeller = DaggerLabeller(MPCController(), learner, 11, takeover_before=10)
+    start = labeller.takeover_step
+    assert start == DaggerLabeller(MPCController(), learner, 11, takeover_before=10).takeover_step
+    assert 0 < start < 10  # seed 11 draws 6 (a seed drawing 0 would record the whole episode)
+    outcome, path = run_episode(env, labeller, seed=11, source=SOURCE, out_dir=tmp_path, max_steps=25)
+    env.close()
+    episode = read_episode(path)
+    steps = episode.steps
+    assert learner.calls == outcome["steps"] == 25 and labeller.expert_steps == 25 - start
+    assert len(steps["action"]) == 25 - start  # the learner's steps were driven, not recorded
+    assert steps["timestamp"][0] == pytest.approx(start * env.control_dt, abs=1e-6)
+    np.testing.assert_array_equal(steps["command"], steps["action"])  # the expert drove what is recorded
+    assert not steps["perturbed"].any()
+    assert not np.allclose(steps["pose"][0], episode.meta["initial_pose"])
+    with pytest.raises(ValueError, match="takeover_before"):
+        DaggerLabeller(MPCController(), learner, 0, beta=0.5, takeover_before=10)
 
 
 @pytest.fixture(scope="module")
@@ -172,19 +196,27 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     appended = json.loads((out / "stages/round_01_convert.json").read_text())
     assert appended["per_source"]["dagger"]["episodes"] == 2
 
-    # A new checkpoint, fine-tuned from the old one on the aggregated dataset, with its statistics.
+    # A new checkpoint, fine-tuned from the old one on the aggregated dataset (a view of it) in the old one's
+    # normalisation; the dataset keeps its own statistics, which the rollouts changed.
     new = (out / "train/round_01/checkpoints/last/pretrained_model").resolve()
     train_config = json.loads((new / "train_config.json").read_text())
     assert train_config["policy"]["pretrained_path"] == str(checkpoint)
-    assert train_config["dataset"]["root"] == str(out / "dataset") and train_config["steps"] == 2
+    view = out / "train_datasets/round_01"
+    assert train_config["dataset"]["root"] == str(view) and train_config["steps"] == 2
+    assert (view / "data").resolve() == (out / "dataset/data").resolve()
     base_lr = json.loads((checkpoint / "train_config.json").read_text())["optimizer"]["lr"]
     assert base_lr != 2e-5  # the fine-tuning's own peak learning rate, in its optimiser and policy config
     assert train_config["optimizer"]["lr"] == train_config["policy"]["optimizer_lr"] == 2e-5
     from safetensors.numpy import load_file
 
-    (normalizer,) = new.glob("policy_preprocessor_step_*_normalizer_processor.safetensors")
+    def normalizer(policy):
+        (path,) = policy.glob("policy_preprocessor_step_*_normalizer_processor.safetensors")
+        return load_file(path)
+
     stats = json.loads((out / "dataset/meta/stats.json").read_text())
-    np.testing.assert_allclose(load_file(normalizer)["action.mean"], stats["action"]["mean"], rtol=1e-5)
+    for key in ("action.min", "action.max", "observation.state.min", "observation.state.max"):
+        np.testing.assert_array_equal(normalizer(new)[key], normalizer(checkpoint)[key])
+    assert not np.allclose(normalizer(new)["action.mean"], stats["action"]["mean"])
 
     # Both checkpoints evaluated on the same held-out seed, each task apart; the summary gives them with
     # their intervals, pooled and per task.
@@ -209,6 +241,59 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     assert again["rounds"] == summary["rounds"] and again["minutes"] < 0.2
 
 
+@pytest.mark.slow
+def test_takeover_rollouts_of_the_command_record_the_mpc_from_each_draw(trained, tmp_path):
+    from lerobot_rowturn.cli.dagger import rollout_settings, rollouts
+
+    checkpoint, dataset = trained
+    argv = ["dagger", "--policy.path", str(checkpoint), "--dataset-root", str(dataset), "--repo-id", REPO]
+    argv += ["--out", str(tmp_path), "--takeover-before", "8", "--max-steps", "20", *TASKS]
+    args = build_parser().parse_args(argv)
+    summary = rollouts(rollout_settings(args, checkpoint, 0.0), [900, 901, 902], tmp_path / "raw", 1)
+    assert summary["episodes"] == 3
+    recorded = sorted((tmp_path / "raw").glob("dagger-*"))
+    assert summary["recorded"] == len(recorded) > 0
+    for path in recorded:
+        episode = read_episode(path)
+        start = episode.meta["dagger"]["takeover_step"]
+        assert 0 <= start < 8 and episode.meta["outcome"]["steps"] == start + len(episode.steps["action"])
+        np.testing.assert_array_equal(episode.steps["command"], episode.steps["action"])
+
+
+@pytest.mark.slow
+def test_the_training_view_is_the_dataset_in_the_checkpoints_normalisation(trained, tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_rowturn.cli.dagger import training_view
+    from lerobot_rowturn.evaluation.policy import normalization_stats
+
+    checkpoint, dataset = trained
+    source = tmp_path / "dataset"
+    shutil.copytree(dataset, source)
+    stats = json.loads((source / "meta/stats.json").read_text())
+    stats["action"]["max"] = [9.0, 9.0]  # as if rollouts had widened the range
+    (source / "meta/stats.json").write_text(json.dumps(stats))
+    summary = training_view(source, checkpoint, tmp_path / "views/round_01")
+    assert summary["features"] == ["action", "observation.environment_state", "observation.state"]
+
+    view = LeRobotDataset(REPO, root=tmp_path / "views/round_01", video_backend="pyav")
+    original = LeRobotDataset(REPO, root=source, video_backend="pyav")
+    assert view.num_frames == original.num_frames and view.num_episodes == original.num_episodes
+    np.testing.assert_array_equal(view[5]["action"], original[5]["action"])
+    kept = normalization_stats(checkpoint)
+    np.testing.assert_allclose(view.meta.stats["action"]["max"], kept["action"]["max"])
+    np.testing.assert_allclose(view.meta.stats["index"]["max"], stats["index"]["max"])  # not normalised
+    assert json.loads((source / "meta/stats.json").read_text())["action"]["max"] == [9.0, 9.0]
+
+
+def test_normalization_stats_name_a_checkpoint_without_them(tmp_path):
+    from lerobot_rowturn.evaluation.policy import normalization_stats
+
+    (tmp_path / "policy_preprocessor.json").write_text('{"steps": [{"registry_name": "to_batch_processor"}]}')
+    with pytest.raises(ValueError, match="has no normaliser statistics"):
+        normalization_stats(tmp_path)
+
+
 def test_dagger_refuses_several_tasks_for_a_policy_blind_to_the_goal(tmp_path):
     checkpoint, dataset = tmp_path / "policy", tmp_path / "dataset"
     (dataset / "meta").mkdir(parents=True)
@@ -222,9 +307,17 @@ def test_dagger_refuses_several_tasks_for_a_policy_blind_to_the_goal(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_dagger_refuses_a_learning_rate_that_is_not_positive(tmp_path):
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--train-lr", "0"], "--train-lr must be > 0"),
+        (["--takeover-before", "0"], "--takeover-before must be >= 1"),
+        (["--takeover-before", "50", "--beta", "0.5"], "comes without --beta"),
+    ],
+)
+def test_dagger_refuses_bad_training_and_takeover_settings(tmp_path, flags, message):
     argv = ["dagger", "--policy.path", str(tmp_path / "policy"), "--dataset-root", str(tmp_path / "data")]
-    argv += ["--repo-id", REPO, "--out", str(tmp_path / "out"), "--train-lr", "0"]
-    with pytest.raises(ValueError, match="--train-lr must be > 0"):
+    argv += ["--repo-id", REPO, "--out", str(tmp_path / "out"), *flags]
+    with pytest.raises(ValueError, match=message):
         _rowturn(argv)
     assert not (tmp_path / "out").exists()

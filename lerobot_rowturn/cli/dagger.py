@@ -6,7 +6,8 @@ rollouts draw the task per episode). Each
 round r = 1..R then: rolls the current policy out on ``--episodes-per-round`` new seeds (round r's
 episode k: ``--seed + (r-1) * N + k``) while the MPC, stepped on the true state, labels what it would
 have commanded (`experts.dagger.DaggerLabeller`; with ``--beta``, the MPC's own command is executed with
-probability ``beta * beta_decay^(r-1)`` per episode or per step), recorded as raw episodes of source
+probability ``beta * beta_decay^(r-1)`` per episode or per step; with ``--takeover-before K``, the
+MPC takes the wheel at a step drawn from [0, K) and only its steps are recorded), as raw episodes of source
 ``dagger`` (executed ``command``: the policy's, ``action``: the MPC's); appends them to a copy of the
 training dataset (``rowturn convert --append``, the dataset's own state, environment state, cameras and
 extras); fine-tunes with stock ``lerobot-train`` initialised from the current checkpoint
@@ -97,6 +98,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--beta-per", choices=("episode", "step"), default="episode", help="what each beta draw decides"
     )
     parser.add_argument(
+        "--takeover-before",
+        type=int,
+        help="takeover instead of labelling every step: per rollout, the policy drives up to a step drawn"
+        " from [0, K), then the MPC drives to the end and only its steps are recorded (episodes that end"
+        " before the draw leave nothing); without --beta",
+    )
+    parser.add_argument(
         "--label-max-cross-track",
         type=float,
         default=0.5,
@@ -127,6 +135,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--train-lr must be > 0")
     if not 0 <= args.beta <= 1 or not 0 <= args.beta_decay <= 1:
         raise ValueError("--beta and --beta-decay must be in [0, 1]")
+    if args.takeover_before is not None and (args.takeover_before < 1 or args.beta > 0):
+        raise ValueError("--takeover-before must be >= 1 and comes without --beta")
     if args.seed < 0 or args.eval_seed < 0:
         raise ValueError("--seed and --eval-seed must be >= 0")
     last = args.seed + args.rounds * args.episodes_per_round - 1
@@ -182,6 +192,7 @@ def rollout_settings(args: argparse.Namespace, checkpoint: Path, beta: float) ->
         "n_action_steps": args.n_action_steps,
         "beta": beta,
         "beta_per": args.beta_per,
+        "takeover_before": args.takeover_before,
         "max_cross_track": args.label_max_cross_track,
         "max_steps": args.max_steps,
     }
@@ -224,8 +235,11 @@ def _rollout_one(seed: int) -> dict[str, Any]:
         seed,
         beta=settings["beta"],
         beta_per=settings["beta_per"],
+        takeover_before=settings["takeover_before"],
     )
     meta = {k: settings[k] for k in ("policy", "beta", "beta_per", "n_action_steps", "max_cross_track")}
+    if settings["takeover_before"] is not None:
+        meta["takeover_step"] = controller.takeover_step
     outcome, _ = run_episode(
         _worker["env"],
         controller,
@@ -276,6 +290,7 @@ def rollouts(settings: dict[str, Any], seeds: list[int], out: Path, workers: int
     successes = sum(o["success"] for o in done)
     return {
         "episodes": len(done),
+        "recorded": sum((out / episode_id(SOURCE, s)).is_dir() for s in seeds),
         "collected": len(todo),
         "successes": successes,
         "success_rate": round(successes / len(done), 4),

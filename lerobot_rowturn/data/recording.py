@@ -70,7 +70,8 @@ def run_episode(
     on_stop: Callable[[dict[str, Any]], object] | None = None,  # its return value is ignored
 ) -> tuple[dict[str, Any], Path | None]:
     """Roll ``controller`` out for one episode of ``env`` (a `CornRowTurnEnv`, wrapped or not); with
-    ``out_dir``, record it (``extra_meta`` joins its metadata). The episode ends when the env terminates
+    ``out_dir``, record it (``extra_meta`` joins its metadata; a decision with ``record=False`` is executed,
+    not recorded). The episode ends when the env terminates
     or truncates it, after ``max_steps``, or when the controller stops; then ``on_stop`` gets the last
     info with the controller's reason as its ``termination``. Returns (outcome, path)."""
     base = cast(CornRowTurnEnv, env.unwrapped)
@@ -98,7 +99,7 @@ def run_episode(
                 break
             action = np.asarray(decision.action, np.float32)
             command = action if decision.command is None else np.asarray(decision.command, np.float32)
-            if writer is not None:
+            if writer is not None and decision.record:
                 writer.add(
                     obs.get("pixels", {}),
                     timestamp=require(base.data, "env.data").time,

@@ -21,6 +21,9 @@ class Decision:
     """What is actually executed, if different (perturbations); defaults to ``action``."""
     segment: str = "normal"
     """One of `lerobot_rowturn.constants.SEGMENTS`."""
+    record: bool = True
+    """False: executed but left out of the recorded episode (DAgger's takeover: the learner's steps before
+    the expert takes the wheel)."""
 
 
 class Controller(Protocol):
