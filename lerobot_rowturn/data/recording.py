@@ -71,9 +71,9 @@ def run_episode(
 ) -> tuple[dict[str, Any], Path | None]:
     """Roll ``controller`` out for one episode of ``env`` (a `CornRowTurnEnv`, wrapped or not); with
     ``out_dir``, record it (``extra_meta`` joins its metadata; a decision with ``record=False`` is executed,
-    not recorded). The episode ends when the env terminates
-    or truncates it, after ``max_steps``, or when the controller stops; then ``on_stop`` gets the last
-    info with the controller's reason as its ``termination``. Returns (outcome, path)."""
+    not recorded). The episode ends when the env terminates or truncates it, after ``max_steps``, or when
+    the controller stops; then ``on_stop`` gets the last info with the controller's reason as its
+    ``termination``. Returns (outcome, path: None where nothing was recorded)."""
     base = cast(CornRowTurnEnv, env.unwrapped)
     obs, info = env.reset(seed=seed, options=options)
     controller.reset(base)

@@ -52,7 +52,8 @@ class Learner(Protocol):
 
 
 class DaggerLabeller:
-    """`Controller`: ``learner`` drives (or, with probability ``beta``, the ``expert``), ``expert`` labels."""
+    """`Controller`: ``learner`` drives (or, with probability ``beta``, the ``expert``; or the ``expert`` from
+    its takeover step on), ``expert`` labels."""
 
     def __init__(
         self,
