@@ -37,7 +37,7 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
     dagger = recipe == "cpu-goal"  # one DAgger round on top, over the four tasks
     if dagger:
         argv += ["--dagger-rounds", "1", "--dagger-episodes", "2", "--dagger-steps", "2"]
-        argv += ["--dagger-lr", "5e-5"]
+        argv += ["--dagger-lr", "5e-5", "--dagger-takeover-before", "4"]
     if recipe == "cpu-turn":  # the lidar grid in place of the config's sectors, through every stage
         argv += ["--lidar-feature", "lidar_grid"]
     summary = _recipe(argv)
@@ -111,7 +111,9 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
         assert [r["round"] for r in summary["dagger_rounds"]] == [0, 1]
         fine_tuned = json.loads((Path(summary["checkpoint"]) / "train_config.json").read_text())
         assert fine_tuned["policy"]["optimizer_lr"] == fine_tuned["optimizer"]["lr"] == 5e-5
-        assert len(list((out / "dagger/raw/round_01").glob("dagger-*"))) == 2
+        rollouts = sorted((out / "dagger/raw/round_01").glob("dagger-*/meta.json"))
+        assert len(rollouts) == 2  # by takeover: the MPC drove from a step drawn below 4
+        assert all(json.loads(p.read_text())["dagger"]["takeover_step"] < 4 for p in rollouts)
         for code in codes:
             records = [
                 json.loads(line) for line in (out / "dagger/eval/round_01" / code / "episodes.jsonl").open()
@@ -131,18 +133,12 @@ def test_recipe_refuses_held_out_seeds_inside_the_training_seeds(tmp_path, capsy
     assert not any(tmp_path.iterdir())
 
 
-def test_recipe_refuses_a_dagger_learning_rate_that_is_not_positive_before_any_stage(tmp_path):
-    with pytest.raises(ValueError, match="--dagger-lr must be > 0"):
-        _recipe(
-            [
-                "--out",
-                str(tmp_path / "out"),
-                "--config",
-                "cpu-goal",
-                "--dagger-rounds",
-                "1",
-                "--dagger-lr",
-                "0",
-            ]
-        )
+@pytest.mark.parametrize(
+    ("flag", "message"),
+    [("--dagger-lr", "--dagger-lr must be > 0"), ("--dagger-takeover-before", "must be >= 1")],
+)
+def test_recipe_refuses_bad_dagger_settings_before_any_stage(tmp_path, flag, message):
+    argv = ["--out", str(tmp_path / "out"), "--config", "cpu-goal", "--dagger-rounds", "1", flag, "0"]
+    with pytest.raises(ValueError, match=message):
+        _recipe(argv)
     assert not (tmp_path / "out").exists()

@@ -169,6 +169,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="peak learning rate of each DAgger fine-tuning (default: the trained policy's optimizer_lr)",
     )
     parser.add_argument(
+        "--dagger-takeover-before",
+        type=int,
+        help="DAgger by takeover: the MPC takes the wheel at a step drawn from [0, K) of each rollout and"
+        " only its steps are recorded (rowturn dagger --takeover-before; default: it labels every step)",
+    )
+    parser.add_argument(
         "--lidar-feature",
         choices=tuple(LIDAR_FEATURES),
         help="the lidar state feature in place of the config's: lidar (each sector's nearest return),"
@@ -300,6 +306,8 @@ def dagger_argv(args: argparse.Namespace, config: dict[str, Any], checkpoint: st
     argv += [*recipe.task_argv(), "--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
     if args.dagger_lr is not None:
         argv += ["--train-lr", str(args.dagger_lr)]
+    if args.dagger_takeover_before is not None:
+        argv += ["--takeover-before", str(args.dagger_takeover_before)]
     return [*argv, "--workers", str(args.workers), "--device", args.device]
 
 
@@ -326,6 +334,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--dagger-rounds must be >= 0")
     if args.dagger_lr is not None and not args.dagger_lr > 0:  # refused now, not after the training
         raise ValueError("--dagger-lr must be > 0")
+    if args.dagger_takeover_before is not None and args.dagger_takeover_before < 1:
+        raise ValueError("--dagger-takeover-before must be >= 1")
     if args.dagger_episodes is None:
         args.dagger_episodes = DAGGER_EPISODES_PER_TASK * len(recipe.tasks)
 
