@@ -95,6 +95,11 @@ def test_takeover_records_only_the_experts_steps_from_where_the_learner_left_it(
     np.testing.assert_array_equal(steps["command"], steps["action"])  # the expert drove what is recorded
     assert not steps["perturbed"].any()
     assert not np.allclose(steps["pose"][0], episode.meta["initial_pose"])
+    tool = Path(__file__).parents[1] / "tools/label_stats.py"
+    done = subprocess.run([sys.executable, tool, tmp_path], capture_output=True, text=True, env=ENV)
+    assert done.returncode == 0, done.stderr
+    (stats,) = json.loads(done.stdout).values()
+    assert stats["frames"] == 25 - start and stats["mean_abs_label_minus_command_omega"] == 0
     with pytest.raises(ValueError, match="takeover_before"):
         DaggerLabeller(MPCController(), learner, 0, beta=0.5, takeover_before=10)
 
