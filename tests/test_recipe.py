@@ -120,6 +120,7 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
             ]
             assert [r["seed"] for r in records] == [RECIPES[recipe].eval_seed]
         assert "## DAgger with the privileged MPC" in report and "| 1 |" in report.split("DAgger rounds")[1]
+        assert "with the MPC's takeover)" in report  # its rollouts' success is not the policy's
     else:
         assert summary["checkpoint"] == trained and "trained" not in summary
     again = _recipe(argv)  # every stage is reused

@@ -405,6 +405,8 @@ def table_markdown(rows: list[dict[str, Any]], eval_seed: int) -> str:
     for row in rows:
         lo, hi = row["success_ci95"] or (float("nan"), float("nan"))
         rollout = f"{row['rollouts']} ({row['rollout_success_rate']:.0%})" if "rollouts" in row else "-"
+        if row.get("takeover_before"):  # the MPC finished what it took over: not the policy's success
+            rollout = rollout.replace(")", " with the MPC's takeover)")
         lines.append(
             f"| {row['round']} | {row['success_rate']:.0%} of {row['episodes']} | [{lo:.2f}, {hi:.2f}] |"
             + "".join(f" {row['by_task'][c]['successes']}/{row['by_task'][c]['episodes']} |" for c in codes)
@@ -490,6 +492,7 @@ def _round(
     stages.update({f"{name}_rollouts": rollout, f"{name}_convert": appended, f"{name}_train": trained})
     row = {
         "beta": beta,
+        "takeover_before": args.takeover_before,
         "rollouts": rollout["episodes"],
         "rollout_success_rate": rollout["success_rate"],
         "dataset_episodes": appended["total_episodes"],
