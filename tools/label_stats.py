@@ -25,7 +25,7 @@ def folder_stats(folder: Path, episodes: int | None) -> dict:
     steps = [read_episode(p).steps for p in paths]
     label = np.concatenate([s["action"] for s in steps])
     command = np.concatenate([s["command"] for s in steps])
-    change = np.mean([np.abs(np.diff(s["action"][:, 1])).mean() for s in steps])
+    change = np.mean([np.abs(np.diff(s["action"][:, 1])).mean() for s in steps if len(s["action"]) > 1])
     return {
         "episodes": len(paths),
         "frames": len(label),
