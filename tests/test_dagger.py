@@ -247,6 +247,47 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_retrain_round_trains_a_new_policy_with_the_checkpoints_config_and_steps(trained, tmp_path):
+    checkpoint, base = trained
+    checkpoint = checkpoint.resolve()
+    out = tmp_path / "dagger"
+    argv = [
+        *("dagger", "--policy.path", str(checkpoint), "--dataset-root", str(base), "--repo-id", REPO),
+        *("--out", str(out), "--rounds", "1", "--episodes-per-round", "2", "--seed", "900", "--retrain"),
+        *("--eval-episodes", "1", "--eval-seed", "7000", "--max-steps", "12", *TASK),
+    ]
+    summary = _rowturn(argv)
+    base_config = json.loads((checkpoint / "train_config.json").read_text())
+    new = (out / "train/round_01/checkpoints/last/pretrained_model").resolve()
+    config = json.loads((new / "train_config.json").read_text())
+    # From scratch (no starting weights), with the checkpoint's seed, batch, optimiser and steps, on the
+    # aggregated dataset (its view in the checkpoint's normalisation).
+    assert config["policy"]["pretrained_path"] is None and summary["retrain"]
+    assert summary["train_steps"] == config["steps"] == base_config["steps"] == 2
+    for key in ("seed", "batch_size", "optimizer"):
+        assert config[key] == base_config[key]
+    assert config["dataset"]["root"] == str(out / "train_datasets/round_01")
+    assert json.loads((out / "stages/round_01_train.json").read_text())["command"].count("--policy.path") == 0
+    assert summary["final_checkpoint"] == str(new) and summary["dataset_episodes"] == 4
+
+
+def test_retrain_refuses_a_fine_tuned_checkpoint_and_one_without_steps(tmp_path):
+    checkpoint, dataset = tmp_path / "policy", tmp_path / "dataset"
+    (dataset / "meta").mkdir(parents=True)
+    (dataset / "meta/info.json").write_text("{}")
+    checkpoint.mkdir()
+    argv = ["dagger", "--policy.path", str(checkpoint), "--dataset-root", str(dataset), "--repo-id", REPO]
+    argv += ["--out", str(tmp_path / "out"), "--retrain"]
+    (checkpoint / "train_config.json").write_text('{"policy": {"pretrained_path": "/runs/base"}, "steps": 8}')
+    with pytest.raises(ValueError, match="was fine-tuned from /runs/base"):
+        _rowturn(argv)
+    (checkpoint / "train_config.json").write_text('{"policy": {"pretrained_path": null}}')
+    with pytest.raises(ValueError, match="gives no steps; name --train-steps"):
+        _rowturn(argv)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
 def test_takeover_rollouts_of_the_command_record_the_mpc_from_each_draw(trained, tmp_path):
     from lerobot_rowturn.cli.dagger import rollout_settings, rollouts
 
@@ -316,6 +357,7 @@ def test_dagger_refuses_several_tasks_for_a_policy_blind_to_the_goal(tmp_path):
     ("flags", "message"),
     [
         (["--train-lr", "0"], "--train-lr must be > 0"),
+        (["--train-steps", "0"], "--train-steps must be >= 1"),
         (["--takeover-before", "0"], "--takeover-before must be >= 1"),
         (["--takeover-before", "50", "--beta", "0.5"], "comes without --beta"),
     ],

@@ -136,10 +136,30 @@ def test_recipe_refuses_held_out_seeds_inside_the_training_seeds(tmp_path, capsy
 
 @pytest.mark.parametrize(
     ("flag", "message"),
-    [("--dagger-lr", "--dagger-lr must be > 0"), ("--dagger-takeover-before", "must be >= 1")],
+    [
+        ("--dagger-lr", "--dagger-lr must be > 0"),
+        ("--dagger-takeover-before", "must be >= 1"),
+        ("--dagger-steps", "--dagger-steps must be >= 1"),
+    ],
 )
 def test_recipe_refuses_bad_dagger_settings_before_any_stage(tmp_path, flag, message):
     argv = ["--out", str(tmp_path / "out"), "--config", "cpu-goal", "--dagger-rounds", "1", flag, "0"]
     with pytest.raises(ValueError, match=message):
         _recipe(argv)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_retrain_recipe_passes_dagger_the_trained_policys_steps(tmp_path):
+    from lerobot_rowturn.cli.recipe import _check, dagger_argv
+
+    def argv(*flags):
+        args = build_parser().parse_args(["recipe", "--out", str(tmp_path), "--config", "cpu-goal", *flags])
+        _check(args)
+        return dagger_argv(args, recipe_config(args), "ckpt", "local/x")
+
+    fine_tune = argv("--dagger-rounds", "1")
+    assert "--retrain" not in fine_tune and "--train-steps" not in fine_tune  # rowturn dagger's default
+    retrain = argv("--dagger-rounds", "1", "--dagger-retrain")
+    assert "--retrain" in retrain and "--train-steps" not in retrain  # dagger takes the policy's own
+    named = argv("--dagger-rounds", "1", "--dagger-retrain", "--dagger-steps", "500")
+    assert named[named.index("--train-steps") + 1] == "500"

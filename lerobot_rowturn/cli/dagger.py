@@ -11,10 +11,12 @@ MPC takes the wheel at a step drawn from [0, K) and only its steps are recorded)
 ``dagger`` (executed ``command``: the policy's, ``action``: the MPC's); appends them to a copy of the
 training dataset (``rowturn convert --append``, the dataset's own state, environment state, cameras and
 extras); fine-tunes with stock ``lerobot-train`` initialised from the current checkpoint
-(``--policy.path``, the checkpoint's ``train_config.json`` otherwise, ``--train-steps`` steps), in the
-checkpoint's own normalisation by default (``--normalization``: LeRobot would recompute it from the
-aggregated dataset's stats, which the rollouts widen); and evaluates the new checkpoint on the same
-held-out seeds. A policy that reads no camera is rolled out without cameras (physics speed).
+(``--policy.path``, the checkpoint's ``train_config.json`` otherwise, ``--train-steps`` steps) or, with
+``--retrain``, trains a new policy from scratch on the aggregated dataset (DAgger's own form: the
+checkpoint's training config and seed, by default its steps); in the checkpoint's own normalisation by
+default (``--normalization``: LeRobot would recompute it from the aggregated dataset's stats, which the
+rollouts widen); and evaluates the new checkpoint on the same held-out seeds. A policy that reads no
+camera is rolled out without cameras (physics speed).
 
 Every step of every round is a cached stage under ``--out`` (``stages/``): a rerun reuses what finished,
 skips rollouts already on disk, appends no episode twice and resumes training from its last checkpoint.
@@ -51,6 +53,8 @@ ROUND_FIELDS = ("round", "success_rate", "success_ci95", "episodes", "by_task", 
 NORMALIZATIONS = ("checkpoint", "dataset")
 """``--normalization`` choices, the default first: the round-0 weights of the seed-2 cpu-goal run went from
 45/80 to 32/80 validation episodes given the aggregated dataset's statistics alone (docs/dagger.md)."""
+FINE_TUNE_STEPS = 2000
+"""``--train-steps`` of a fine-tuning round; a ``--retrain`` round takes the checkpoint's own steps."""
 DEFAULT_EVAL_SEED = 5_000_000
 """The ``cpu-turn`` recipe's held-out seeds, so that round 0 can be read beside its learning curve."""
 
@@ -67,18 +71,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rounds", type=int, default=3, help="DAgger rounds")
     parser.add_argument("--episodes-per-round", type=int, default=20, help="policy rollouts per round")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="first rollout seed")
-    parser.add_argument("--train-steps", type=int, default=2000, help="fine-tuning steps per round")
+    parser.add_argument(
+        "--train-steps",
+        type=int,
+        help=f"training steps per round (default: {FINE_TUNE_STEPS} of fine-tuning; with --retrain, the"
+        " checkpoint's own training's steps)",
+    )
+    parser.add_argument(
+        "--retrain",
+        action="store_true",
+        help="each round trains a new policy from scratch on the aggregated dataset, with the checkpoint's"
+        " training config and seed (DAgger's own form; equal steps to the checkpoint's by default), in place"
+        " of fine-tuning the current one",
+    )
     parser.add_argument(
         "--train-lr",
         type=float,
-        help="the fine-tuning's peak learning rate, reached after the checkpoint's warm-up and decayed by its"
+        help="each round's peak learning rate, reached after the checkpoint's warm-up and decayed by its"
         " schedule over --train-steps (default: the checkpoint's optimizer_lr)",
     )
     parser.add_argument(
         "--normalization",
         choices=NORMALIZATIONS,
         default=NORMALIZATIONS[0],
-        help="what the fine-tuning normalises with: the statistics of the checkpoint it starts from"
+        help="what each round's training normalises with: the statistics of the checkpoint it starts from"
         " (through a view of the aggregated dataset whose meta/stats.json holds them; the dataset keeps its"
         " own) or the aggregated dataset's (stock lerobot-train's choice for a --policy.path)",
     )
@@ -128,9 +144,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
-    for name in ("rounds", "episodes_per_round", "train_steps", "eval_episodes", "max_steps", "workers"):
+    if args.train_steps is None and not args.retrain:
+        args.train_steps = FINE_TUNE_STEPS
+    for name in ("rounds", "episodes_per_round", "eval_episodes", "max_steps", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1")
+    if args.train_steps is not None and args.train_steps < 1:
+        raise ValueError("--train-steps must be >= 1")
     if args.train_lr is not None and not args.train_lr > 0:
         raise ValueError("--train-lr must be > 0")
     if not 0 <= args.beta <= 1 or not 0 <= args.beta_decay <= 1:
@@ -144,6 +164,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"the held-out seeds from --eval-seed {args.eval_seed} overlap the rollout seeds")
     if not (args.policy_path / "train_config.json").is_file():
         raise ValueError(f"{args.policy_path} is not a lerobot-train checkpoint (no train_config.json)")
+    if args.retrain:
+        _check_retrain(args)
     from lerobot_rowturn.evaluation.policy import checkpoint_env
 
     state = checkpoint_env(args.policy_path).get("state_features") or []
@@ -154,6 +176,24 @@ def _check(args: argparse.Namespace) -> None:
         )
     if not (args.dataset_root / "meta" / "info.json").is_file():
         raise ValueError(f"{args.dataset_root} is not a LeRobotDataset (no meta/info.json)")
+
+
+def _check_retrain(args: argparse.Namespace) -> None:
+    """``--retrain`` trains with the checkpoint's own training config: it must have trained from scratch
+    (a fine-tuned one's config would load its starting weights) and, unless ``--train-steps``, say how
+    long."""
+    config = json.loads((args.policy_path / "train_config.json").read_text())
+    if start := (config.get("policy") or {}).get("pretrained_path"):
+        raise ValueError(
+            f"--retrain: {args.policy_path} was fine-tuned from {start}, and its training config would start"
+            " from those weights; retrain from the checkpoint that was trained from scratch"
+        )
+    if args.train_steps is None:
+        if not isinstance(config.get("steps"), int):
+            raise ValueError(
+                f"--retrain: {args.policy_path}'s train_config.json gives no steps; name --train-steps"
+            )
+        args.train_steps = config["steps"]
 
 
 def tasks(args: argparse.Namespace) -> list[tuple[str, int]]:
@@ -316,14 +356,21 @@ def convert_argv(dataset: Path) -> list[str]:
 
 
 def train_flags(
-    checkpoint: Path, repo_id: str, dataset: Path, steps: int, device: str, lr: float | None = None
+    checkpoint: Path,
+    repo_id: str,
+    dataset: Path,
+    steps: int,
+    device: str,
+    lr: float | None = None,
+    retrain: bool = False,
 ) -> list[str]:
-    """Stock ``lerobot-train`` fine-tuning from ``checkpoint``: its training config (batch size, optimiser,
-    env), its weights and policy config (``--policy.path``; ``lr``: its ``optimizer_lr`` replaced), on
-    ``dataset``; no in-training evaluation."""
+    """Stock ``lerobot-train`` on ``dataset`` with ``checkpoint``'s training config (batch size, optimiser,
+    seed, env): fine-tuning from its weights and policy config (``--policy.path``), or with ``retrain`` a
+    new policy of that config from scratch; ``lr`` replaces its ``optimizer_lr``; no in-training
+    evaluation."""
     return [
         f"--config_path={checkpoint / 'train_config.json'}",
-        f"--policy.path={checkpoint}",
+        *([] if retrain else [f"--policy.path={checkpoint}"]),
         f"--policy.device={device}",
         "--policy.push_to_hub=false",
         f"--dataset.repo_id={repo_id}",
@@ -454,6 +501,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "final_checkpoint": str(checkpoint),
         "dataset": str(dataset),
         "dataset_episodes": rows[-1]["dataset_episodes"],
+        "retrain": args.retrain,
+        "train_steps": args.train_steps,
         "table": str(out / "dagger.md"),
         "minutes": round((time.perf_counter() - start) / 60, 2),
     }
@@ -481,7 +530,9 @@ def _round(
         trained_on = out / "train_datasets" / name
         view = stage(out, f"{name}_view", lambda: training_view(dataset, checkpoint, trained_on))
         stages[f"{name}_view"] = view
-    flags = train_flags(checkpoint, args.repo_id, trained_on, args.train_steps, args.device, args.train_lr)
+    flags = train_flags(
+        checkpoint, args.repo_id, trained_on, args.train_steps, args.device, args.train_lr, args.retrain
+    )
 
     def train() -> dict[str, Any]:
         command = lerobot_train(run_dir, flags, out / f"train_{name}.log", resume=True)
@@ -493,6 +544,8 @@ def _round(
     row = {
         "beta": beta,
         "takeover_before": args.takeover_before,
+        "retrain": args.retrain,
+        "train_steps": args.train_steps,
         "rollouts": rollout["episodes"],
         "rollout_success_rate": rollout["success_rate"],
         "dataset_episodes": appended["total_episodes"],

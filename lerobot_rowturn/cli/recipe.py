@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from lerobot_rowturn.cli import options
+from lerobot_rowturn.cli.dagger import FINE_TUNE_STEPS
 from lerobot_rowturn.cli.stages import (
     evaluate_tasks,
     last_checkpoint,
@@ -152,8 +153,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=0,
         help="after training, DAgger rounds with the privileged MPC (`rowturn dagger` into --out/dagger: the"
-        " policy drives the recipe's tasks, the MPC labels, the grown dataset fine-tunes it); the final JSON"
-        " line is then the last round's policy's, on the same held-out seeds (0: none)",
+        " policy drives the recipe's tasks, the MPC labels, the grown dataset fine-tunes it or, with"
+        " --dagger-retrain, trains a new one); the final JSON line is then the last round's policy's, on"
+        " the same held-out seeds (0: none)",
     )
     parser.add_argument(
         "--dagger-episodes",
@@ -161,12 +163,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"policy rollouts per DAgger round (default: {DAGGER_EPISODES_PER_TASK} per task)",
     )
     parser.add_argument(
-        "--dagger-steps", type=int, default=2000, help="fine-tuning steps of each DAgger round"
+        "--dagger-steps",
+        type=int,
+        help=f"training steps of each DAgger round (default: {FINE_TUNE_STEPS} of fine-tuning; with"
+        " --dagger-retrain, the trained policy's)",
+    )
+    parser.add_argument(
+        "--dagger-retrain",
+        action="store_true",
+        help="each DAgger round trains a new policy from scratch on the aggregated dataset, with the trained"
+        " policy's config, seed and steps (rowturn dagger --retrain), in place of fine-tuning",
     )
     parser.add_argument(
         "--dagger-lr",
         type=float,
-        help="peak learning rate of each DAgger fine-tuning (default: the trained policy's optimizer_lr)",
+        help="peak learning rate of each DAgger round's training (default: the trained policy's"
+        " optimizer_lr)",
     )
     parser.add_argument(
         "--dagger-takeover-before",
@@ -300,7 +312,11 @@ def dagger_argv(args: argparse.Namespace, config: dict[str, Any], checkpoint: st
     recipe = RECIPES[args.config]
     argv = ["--policy.path", checkpoint, "--dataset-root", str(args.out / "dataset"), "--repo-id", repo_id]
     argv += ["--out", str(args.out / "dagger"), "--rounds", str(args.dagger_rounds)]
-    argv += ["--episodes-per-round", str(args.dagger_episodes), "--train-steps", str(args.dagger_steps)]
+    argv += ["--episodes-per-round", str(args.dagger_episodes)]
+    if args.dagger_steps is not None:
+        argv += ["--train-steps", str(args.dagger_steps)]
+    if args.dagger_retrain:
+        argv.append("--retrain")
     argv += ["--eval-episodes", str(args.eval_episodes), "--eval-seed", str(args.eval_seed)]
     argv += ["--max-steps", str(args.eval_episode_length), "--initial-condition", RANDOM]
     argv += [*recipe.task_argv(), "--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
@@ -336,6 +352,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--dagger-lr must be > 0")
     if args.dagger_takeover_before is not None and args.dagger_takeover_before < 1:
         raise ValueError("--dagger-takeover-before must be >= 1")
+    if args.dagger_steps is not None and args.dagger_steps < 1:
+        raise ValueError("--dagger-steps must be >= 1")
     if args.dagger_episodes is None:
         args.dagger_episodes = DAGGER_EPISODES_PER_TASK * len(recipe.tasks)
 
@@ -456,13 +474,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         argv = dagger_argv(args, config, policy["checkpoint"], repo_id)
         # Not a stage of its own: `rowturn dagger` reuses its finished rounds, and goes on with more.
         stages["dagger"] = run_rowturn("dagger", argv)
-        last = stages["dagger"]["rounds"][-1]
+        last, round_steps = stages["dagger"]["rounds"][-1], stages["dagger"]["train_steps"]
         overall = {k: last[k] for k in ("success_rate", "success_ci95")}
         policy = {
             "checkpoint": stages["dagger"]["final_checkpoint"],
             **_success(overall, last["by_initial_condition"], last["by_task"]),
             "episodes": last["episodes"],
-            "steps": policy["steps"] + args.dagger_rounds * args.dagger_steps,
+            "steps": round_steps
+            if args.dagger_retrain
+            else policy["steps"] + args.dagger_rounds * round_steps,
             "trained": policy,
             "dagger_rounds": [
                 {k: r[k] for k in ("round", "success_rate", "success_ci95")}
