@@ -13,15 +13,19 @@ import numpy as np
 import pytest
 
 from lerobot_rowturn.cli import build_parser
+from lerobot_rowturn.cli.stages import tasks_metrics
 from lerobot_rowturn.constants import SOURCES
 from lerobot_rowturn.data.episodes import read_episode
 from lerobot_rowturn.experts.dagger import SOURCE, DaggerLabeller
 from lerobot_rowturn.experts.mpc import MPCController
+from lerobot_rowturn.plugin.config import policy_config, policy_config_path
 from lerobot_rowturn.sim.env import CornRowTurnEnv
 
 BIN = Path(sys.executable).parent
 ENV = {**os.environ, "MUJOCO_GL": "egl", "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
-STATE = "velocity,heading,displacement,goal,lidar"  # the cpu-goal recipe's: no camera
+GOAL_ENV = policy_config("cpu-goal")["env"]  # the goal-conditioned recipe's: no camera
+STATE = ",".join(GOAL_ENV["state_features"])
+ENV_STATE = ",".join(GOAL_ENV["environment_state_features"])
 REPO = "local/dagger_test"
 TASK = ["--direction", "left", "--rows-to-skip", "1", "--initial-condition", "in_row"]
 TASKS = ["--direction", "random", "--rows-to-skip", "1,2", "--initial-condition", "in_row"]
@@ -107,9 +111,7 @@ def test_takeover_records_only_the_experts_steps_from_where_the_learner_left_it(
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """Two MPC episodes without cameras, their state-only dataset and two steps of stock lerobot-train
-    from the cpu-goal config (state, goal and the realistic lidar)."""
-    from lerobot_rowturn.plugin.config import policy_config_path
-
+    from the cpu-goal config (state, goal and the realistic lidar's grid)."""
     root = tmp_path_factory.mktemp("dagger_base")
     raw, dataset = root / "raw", root / "dataset"
     _rowturn(
@@ -129,7 +131,7 @@ def trained(tmp_path_factory):
         + ["--state-features", STATE, "--cameras", "none", "--max-steps", "30", *TASK]
     )
     _rowturn(
-        ["convert", str(raw), "--repo-id", REPO, "--root", str(dataset), "--environment-state", "lidar"]
+        ["convert", str(raw), "--repo-id", REPO, "--root", str(dataset), "--environment-state", ENV_STATE]
         + ["--cameras", "none", "--no-extras", "--no-progress"]
     )
     command = [
@@ -244,6 +246,15 @@ def test_a_dagger_round_on_two_episodes(trained, tmp_path):
     assert "| 1 |" in table and "| 2L | 2R | 3L | 3R |" in table
     again = _rowturn(argv)  # every stage is reused
     assert again["rounds"] == summary["rounds"] and again["minutes"] < 0.2
+
+    # What --trained-eval reads as round 0 (the recipe's own evaluation): those seeds' episodes, no others.
+    tasks = [("left", 1), ("right", 1), ("left", 2), ("right", 2)]
+    metrics, records = tasks_metrics(out / "eval/round_00", tasks, 7000, 1)
+    assert metrics["overall"]["success_rate"] == summary["rounds"][0]["success_rate"] and len(records) == 4
+    with pytest.raises(ValueError, match="not the 1 episodes of task 2L from seed 7001"):
+        tasks_metrics(out / "eval/round_00", tasks, 7001, 1)
+    with pytest.raises(ValueError, match="no evaluation of task 2L"):
+        tasks_metrics(out / "eval", tasks, 7000, 1)
 
 
 @pytest.mark.slow

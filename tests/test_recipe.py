@@ -109,6 +109,9 @@ def test_recipe_trains_evaluates_every_checkpoint_and_reports(tmp_path, recipe):
             (out / "dagger/train/round_01/checkpoints/last").resolve() / "pretrained_model"
         )
         assert [r["round"] for r in summary["dagger_rounds"]] == [0, 1]
+        # Round 0 is the recipe's own evaluation of the trained policy, not run a second time.
+        assert summary["dagger_rounds"][0]["success_rate"] == summary["trained"]["success_rate"]
+        assert not (out / "dagger/eval/round_00").exists()
         fine_tuned = json.loads((Path(summary["checkpoint"]) / "train_config.json").read_text())
         assert fine_tuned["policy"]["optimizer_lr"] == fine_tuned["optimizer"]["lr"] == 5e-5
         rollouts = sorted((out / "dagger/raw/round_01").glob("dagger-*/meta.json"))
@@ -155,9 +158,10 @@ def test_a_retrain_recipe_passes_dagger_the_trained_policys_steps(tmp_path):
     def argv(*flags):
         args = build_parser().parse_args(["recipe", "--out", str(tmp_path), "--config", "cpu-goal", *flags])
         _check(args)
-        return dagger_argv(args, recipe_config(args), "ckpt", "local/x")
+        return dagger_argv(args, recipe_config(args), "ckpt", "local/x", tmp_path / "eval/008000")
 
     fine_tune = argv("--dagger-rounds", "1")
+    assert fine_tune[fine_tune.index("--trained-eval") + 1] == str(tmp_path / "eval/008000")
     assert "--retrain" not in fine_tune and "--train-steps" not in fine_tune  # rowturn dagger's default
     retrain = argv("--dagger-rounds", "1", "--dagger-retrain")
     assert "--retrain" in retrain and "--train-steps" not in retrain  # dagger takes the policy's own

@@ -2,7 +2,7 @@
 
 Round 0 evaluates ``--policy.path`` with ``rowturn eval`` on the held-out seeds ``--eval-seed`` + k, on
 each task (``--direction random`` and ``--rows-to-skip 1,2``: the four, for a policy that reads the goal;
-rollouts draw the task per episode). Each
+rollouts draw the task per episode), or reads that evaluation from ``--trained-eval``. Each
 round r = 1..R then: rolls the current policy out on ``--episodes-per-round`` new seeds (round r's
 episode k: ``--seed + (r-1) * N + k``) while the MPC, stepped on the true state, labels what it would
 have commanded (`experts.dagger.DaggerLabeller`; with ``--beta``, the MPC's own command is executed with
@@ -43,6 +43,7 @@ from lerobot_rowturn.cli.stages import (
     run_rowturn,
     stage,
     task_grid,
+    tasks_metrics,
 )
 from lerobot_rowturn.constants import DIRECTIONS, MAX_EPISODE_STEPS, RANDOM
 
@@ -99,6 +100,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         " own) or the aggregated dataset's (stock lerobot-train's choice for a --policy.path)",
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per round")
+    parser.add_argument(
+        "--trained-eval",
+        type=Path,
+        help="round 0 from this evaluation of --policy.path instead of evaluating it again: a folder with"
+        " each task's episodes.jsonl (in <task>/ where there are several, as rowturn recipe writes"
+        " eval/<step>/), on the same held-out seeds and settings (default: evaluate it)",
+    )
     parser.add_argument("--eval-seed", type=int, default=DEFAULT_EVAL_SEED, help="first held-out seed")
     parser.add_argument(
         "--max-steps",
@@ -144,8 +152,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
-    if args.train_steps is None and not args.retrain:
-        args.train_steps = FINE_TUNE_STEPS
     for name in ("rounds", "episodes_per_round", "eval_episodes", "max_steps", "workers"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 1")
@@ -166,6 +172,8 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"{args.policy_path} is not a lerobot-train checkpoint (no train_config.json)")
     if args.retrain:
         _check_retrain(args)
+    elif args.train_steps is None:
+        args.train_steps = FINE_TUNE_STEPS
     from lerobot_rowturn.evaluation.policy import checkpoint_env
 
     state = checkpoint_env(args.policy_path).get("state_features") or []
@@ -482,6 +490,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         evaluate += ["--policy.n_action_steps", str(args.n_action_steps)]
 
     def evaluation(r: int, checkpoint: Path) -> dict[str, Any]:
+        if r == 0 and args.trained_eval is not None:
+            return tasks_metrics(args.trained_eval, tasks(args), args.eval_seed, args.eval_episodes)[0]
         argv = ["--policy.path", str(checkpoint), *evaluate]
         return evaluate_tasks(
             out, f"eval_round_{r:02d}", out / "eval" / f"round_{r:02d}", argv, tasks(args), stages

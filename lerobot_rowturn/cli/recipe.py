@@ -3,7 +3,7 @@
 ``--config`` picks the recipe: ``cpu-turn`` (state and 2-D lidar, no images), ``cpu-vision`` (the three
 cameras and proprioceptive state, no lidar and nothing privileged, as the paper's policy sees), both for
 one task (turn left, skip one row), or ``cpu-goal`` (state, the goal ``[turn_sign, rows_to_skip]`` and the
-realistic lidar; one policy for four tasks: left and right, skip one and two rows).
+realistic lidar as a bird's-eye grid; one policy for four tasks: left and right, skip one and two rows).
 
 Stages, each reused when re-run (training resumes from its last checkpoint): MPC demonstrations, MPC
 demonstrations with DART recovery noise and MPC start clips (the recipe's tasks drawn per episode, both
@@ -91,7 +91,7 @@ RECIPES = {
         5_500_000,
         directions=DIRECTIONS,
         rows_to_skip=(1, 2),
-        episodes={"mpc": 320, "dart": 160, "teleop": 0, "starts": 400},
+        episodes={"mpc": 320, "dart": 0, "teleop": 0, "starts": 400},
     ),
 }
 """The bundled recipes by policy config name."""
@@ -306,11 +306,14 @@ def eval_argv(args: argparse.Namespace, config: dict[str, Any]) -> list[str]:
     return [*argv, "--demos", str(args.out / "raw" / next(iter(collect_argvs(args, config))))]
 
 
-def dagger_argv(args: argparse.Namespace, config: dict[str, Any], checkpoint: str, repo_id: str) -> list[str]:
+def dagger_argv(
+    args: argparse.Namespace, config: dict[str, Any], checkpoint: str, repo_id: str, trained_eval: Path
+) -> list[str]:
     """``rowturn dagger`` from the trained ``checkpoint`` on the recipe's dataset, tasks, held-out seeds and
-    re-planning rate."""
+    re-planning rate, its round 0 the recipe's own evaluation of it (``trained_eval``)."""
     recipe = RECIPES[args.config]
     argv = ["--policy.path", checkpoint, "--dataset-root", str(args.out / "dataset"), "--repo-id", repo_id]
+    argv += ["--trained-eval", str(trained_eval)]
     argv += ["--out", str(args.out / "dagger"), "--rounds", str(args.dagger_rounds)]
     argv += ["--episodes-per-round", str(args.dagger_episodes)]
     if args.dagger_steps is not None:
@@ -471,7 +474,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "steps": final["step"],
     }
     if args.dagger_rounds:
-        argv = dagger_argv(args, config, policy["checkpoint"], repo_id)
+        argv = dagger_argv(args, config, policy["checkpoint"], repo_id, out / "eval" / f"{final['step']:06d}")
         # Not a stage of its own: `rowturn dagger` reuses its finished rounds, and goes on with more.
         stages["dagger"] = run_rowturn("dagger", argv)
         last, round_steps = stages["dagger"]["rounds"][-1], stages["dagger"]["train_steps"]

@@ -116,22 +116,17 @@ def evaluate_tasks(
     ``folder/<task>`` where there are several, `task_code`); returns the metrics of all their episodes
     together, with ``by_task``. Several tasks also get their pooled ``episodes.jsonl``, ``metrics.json``,
     ``metrics.md`` and ``birdseye.png`` in ``folder``, where one task has its own."""
-    from lerobot_rowturn.evaluation.metrics import aggregate, markdown_table, read_jsonl, summarize
-    from lerobot_rowturn.evaluation.runners import EPISODES_FILE
+    from lerobot_rowturn.evaluation.metrics import markdown_table
 
     several = len(tasks) > 1
     seed, n = int(argv[argv.index("--seed") + 1]), int(argv[argv.index("--episodes") + 1])
-    episodes, by_task = [], {}
     for direction, skip in tasks:
         code = task_code(direction, skip)
         where = folder / code if several else folder
         task = ["--direction", direction, "--rows-to-skip", str(skip), "--out", str(where)]
         key = f"{name}_{code}" if several else name
         stages[key] = stage(out, key, partial(run_rowturn, "eval", [*argv, *task]))
-        records = read_jsonl(where / EPISODES_FILE, start_seed=seed, n_episodes=n)
-        episodes += records
-        by_task[code] = summarize(records)
-    metrics = {**aggregate(episodes), "by_task": by_task}
+    metrics, episodes = tasks_metrics(folder, tasks, seed, n)
     if several:  # the pooled evaluation, as `rowturn eval` writes one (`rowturn compare` reads it)
         from lerobot_rowturn.evaluation.plots import birdseye_figure, load_demonstrations, tracks_from_records
         from lerobot_rowturn.evaluation.runners import write_as_one_run
@@ -139,13 +134,37 @@ def evaluate_tasks(
         write_as_one_run(folder, episodes)
         metrics = {"evaluated": f"{name} on {len(tasks)} tasks", "seed": seed, **metrics}
         (folder / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-        title = f"CornRowTurn-v0: {name}, {', '.join(by_task)}"
+        title = f"CornRowTurn-v0: {name}, {', '.join(metrics['by_task'])}"
         (folder / "metrics.md").write_text(markdown_table(metrics, title=title))
         demos = load_demonstrations(argv[argv.index("--demos") + 1]) if "--demos" in argv else []
         birdseye_figure(
             {"demonstrations": demos, "evaluation": tracks_from_records(episodes)}, folder / "birdseye.png"
         )
     return metrics
+
+
+def tasks_metrics(
+    folder: Path, tasks: list[tuple[str, int]], seed: int, n: int
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The metrics of every task's evaluation in ``folder`` (``folder/<task>`` where there are several, as
+    `evaluate_tasks` writes them) together, with ``by_task``, and their episodes; refuses a task whose
+    episodes are not those of the ``n`` seeds from ``seed``, on that task."""
+    from lerobot_rowturn.evaluation.metrics import aggregate, read_jsonl, summarize
+    from lerobot_rowturn.evaluation.runners import EPISODES_FILE
+
+    episodes, by_task = [], {}
+    for direction, skip in tasks:
+        code = task_code(direction, skip)
+        path = (folder / code if len(tasks) > 1 else folder) / EPISODES_FILE
+        if not path.is_file():
+            raise ValueError(f"{path}: no evaluation of task {code}")
+        records = read_jsonl(path, start_seed=seed, n_episodes=n)
+        found = [(r["seed"], r["direction"], r["rows_to_skip"]) for r in records]
+        if found != [(seed + k, direction, skip) for k in range(n)]:
+            raise ValueError(f"{path}: not the {n} episodes of task {code} from seed {seed}")
+        episodes += records
+        by_task[code] = summarize(records)
+    return {**aggregate(episodes), "by_task": by_task}, episodes
 
 
 def commands_as_run(stages: dict[str, dict[str, Any]]) -> list[str]:

@@ -49,7 +49,8 @@ def policy_config_path(name: str) -> Path:
 
     ``cpu-tiny`` trains a few hundred steps in minutes on two CPU cores; ``cpu-turn`` (state and lidar),
     ``cpu-vision`` (three cameras and proprioception) and ``cpu-goal`` (state, goal and the realistic
-    lidar, four tasks) are the CPU recipes of ``rowturn recipe``; ``paper`` is the GPU recipe.
+    lidar as a bird's-eye grid, four tasks) are the CPU recipes of ``rowturn recipe``; ``paper`` is the
+    GPU recipe.
     Both still need ``--dataset.repo_id`` (and ``--dataset.root`` for a local dataset).
     """
     if name not in POLICY_CONFIGS:
