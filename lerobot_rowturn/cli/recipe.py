@@ -372,6 +372,11 @@ def _checkpoints(run_dir: Path, every: int | None) -> dict[int, Path]:
     }
 
 
+def eval_folder(out: Path, step: int) -> Path:
+    """Where the recipe in ``out`` evaluates its checkpoint of training step ``step``."""
+    return out / "eval" / f"{step:06d}"
+
+
 def _report(
     out: Path,
     stages: dict[str, dict[str, Any]],
@@ -400,7 +405,7 @@ def _report(
         columns=[task_code(d, s) for d, s in recipe.tasks] if several else ["in_row", "row_end"],
         curve=curve,
         final=final,
-        final_metrics=(out / "eval" / f"{final['step']:06d}" / "metrics.md").read_text(),
+        final_metrics=(eval_folder(out, final["step"]) / "metrics.md").read_text(),
         dagger_table=(out / "dagger" / "dagger.md").read_text() if "dagger" in stages else None,
         mpc_metrics=(out / "eval" / "mpc" / "metrics.md").read_text(),
     )
@@ -446,9 +451,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         argv = ["--policy.path", str(checkpoint), "--device", args.device, *evaluate]
         # The preset's re-planning rate, whatever the checkpoint says: training does not read it.
         argv += ["--policy.n_action_steps", str(config["policy"]["n_action_steps"])]
-        metrics = evaluate_tasks(
-            out, f"eval_{step:06d}", out / "eval" / f"{step:06d}", argv, recipe.tasks, stages
-        )
+        metrics = evaluate_tasks(out, f"eval_{step:06d}", eval_folder(out, step), argv, recipe.tasks, stages)
         curve.append(
             {
                 "step": step,
@@ -474,7 +477,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "steps": final["step"],
     }
     if args.dagger_rounds:
-        argv = dagger_argv(args, config, policy["checkpoint"], repo_id, out / "eval" / f"{final['step']:06d}")
+        argv = dagger_argv(args, config, policy["checkpoint"], repo_id, eval_folder(out, final["step"]))
         # Not a stage of its own: `rowturn dagger` reuses its finished rounds, and goes on with more.
         stages["dagger"] = run_rowturn("dagger", argv)
         last, round_steps = stages["dagger"]["rounds"][-1], stages["dagger"]["train_steps"]

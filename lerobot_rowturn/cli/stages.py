@@ -103,6 +103,12 @@ def task_code(direction: str, rows_to_skip: int) -> str:
     return Task(0, direction, rows_to_skip).fre_code
 
 
+def task_folder(folder: Path, tasks: list[tuple[str, int]], code: str) -> Path:
+    """Where task ``code`` of ``tasks`` is evaluated: ``folder/<code>`` where there are several, else
+    ``folder``."""
+    return folder / code if len(tasks) > 1 else folder
+
+
 def evaluate_tasks(
     out: Path,
     name: str,
@@ -112,8 +118,8 @@ def evaluate_tasks(
     stages: dict[str, dict[str, Any]],
 ) -> dict[str, Any]:
     """``rowturn eval`` with ``argv`` (its ``--seed``, ``--episodes`` and ``--demos``, no task) on each
-    ``(direction, rows_to_skip)`` of ``tasks``, each a stage of ``out`` (``name``, or ``name_<task>`` into
-    ``folder/<task>`` where there are several, `task_code`); returns the metrics of all their episodes
+    ``(direction, rows_to_skip)`` of ``tasks``, each a stage of ``out`` (``name``, or ``name_<task>`` where
+    there are several, `task_code`) into its `task_folder`; returns the metrics of all their episodes
     together, with ``by_task``. Several tasks also get their pooled ``episodes.jsonl``, ``metrics.json``,
     ``metrics.md`` and ``birdseye.png`` in ``folder``, where one task has its own."""
     from lerobot_rowturn.evaluation.metrics import markdown_table
@@ -122,7 +128,7 @@ def evaluate_tasks(
     seed, n = int(argv[argv.index("--seed") + 1]), int(argv[argv.index("--episodes") + 1])
     for direction, skip in tasks:
         code = task_code(direction, skip)
-        where = folder / code if several else folder
+        where = task_folder(folder, tasks, code)
         task = ["--direction", direction, "--rows-to-skip", str(skip), "--out", str(where)]
         key = f"{name}_{code}" if several else name
         stages[key] = stage(out, key, partial(run_rowturn, "eval", [*argv, *task]))
@@ -146,8 +152,8 @@ def evaluate_tasks(
 def tasks_metrics(
     folder: Path, tasks: list[tuple[str, int]], seed: int, n: int
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The metrics of every task's evaluation in ``folder`` (``folder/<task>`` where there are several, as
-    `evaluate_tasks` writes them) together, with ``by_task``, and their episodes; refuses a task whose
+    """The metrics of every task's evaluation in ``folder`` (each in its `task_folder`, as `evaluate_tasks`
+    writes them) together, with ``by_task``, and their episodes; refuses a task whose
     episodes are not those of the ``n`` seeds from ``seed``, on that task."""
     from lerobot_rowturn.evaluation.metrics import aggregate, read_jsonl, summarize
     from lerobot_rowturn.evaluation.runners import EPISODES_FILE
@@ -155,7 +161,7 @@ def tasks_metrics(
     episodes, by_task = [], {}
     for direction, skip in tasks:
         code = task_code(direction, skip)
-        path = (folder / code if len(tasks) > 1 else folder) / EPISODES_FILE
+        path = task_folder(folder, tasks, code) / EPISODES_FILE
         if not path.is_file():
             raise ValueError(f"{path}: no evaluation of task {code}")
         records = read_jsonl(path, start_seed=seed, n_episodes=n)
