@@ -23,6 +23,9 @@ MAX_EPISODE_STEPS = 300
 RANDOM = "random"
 """The value of a direction or initial condition that draws one per episode (``both``: an older alias)."""
 RANDOM_ALIASES = (RANDOM, "both")
+ROW_SPACING = 0.76
+"""Default distance (m) between two corn rows (30 in), the width of a lane: the generated fields' and a
+real field's in the ``goal_offset`` state feature of its bags (`data.bags`)."""
 LIDAR_FOV_DEG = 270
 """The 2-D lidar's field of view (degrees), centred on the robot's forward axis."""
 LIDAR_SECTORS = 18
@@ -43,11 +46,13 @@ STATE_FEATURES: dict[str, tuple[str, ...]] = {
     "lidar_median": tuple(f"lidar_median{i}" for i in range(LIDAR_SECTORS)),
     "lidar_grid": tuple(f"lidar_grid{i}" for i in range(LIDAR_GRID_SHAPE[0] * LIDAR_GRID_SHAPE[1])),
     "goal": ("turn_sign", "rows_to_skip"),
+    "goal_offset": ("goal_dy",),
 }
 """What a robot's state (the env's ``agent_pos``, a dataset's ``observation.state``) can hold, in this
 order, and the names of its entries: measured ``[v, omega]``, IMU heading relative to the start row,
-odometry displacement in the start row's frame, the 2-D lidar's scan reduced (`LIDAR_FEATURES`), the task
-(`sim.env` says how the env measures them, `data.bags` how a real robot's logs give them)."""
+odometry displacement in the start row's frame, the 2-D lidar's scan reduced (`LIDAR_FEATURES`), the task,
+and the target lane's offset across the rows from the robot by odometry (`sim.env` says how the env
+measures them, `data.bags` how a real robot's logs give them)."""
 LIDAR_FEATURES = {"lidar": "nearest", "lidar_median": "median", "lidar_grid": "grid"}
 """The state features of the 2-D lidar's scan and how each reduces its beams: per sector, the nearest
 return, the usual way to shrink a scan for a learner (a single beam sees through the gaps between stalks,

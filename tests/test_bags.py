@@ -341,6 +341,23 @@ def test_import_resamples_every_topic_by_timestamp(storage, compressed, stamped,
     assert report.late == {**dict.fromkeys(TOPICS.values(), 0), "/cam/left": 1}
 
 
+def test_the_goal_and_its_offset_by_odometry(tmp_path: Path) -> None:
+    bag = tmp_path / "run.bag"
+    write_bag(bag, "ros1")
+    features = ["velocity", "displacement", "goal", "goal_offset"]
+    mapping = _mapping(
+        task__direction="right", task__rows_to_skip=2, task__row_spacing=0.5, state__features=features
+    )
+    import_bags([bag], mapping, tmp_path / "raw", progress=False)
+    ep = read_episode(list_episodes(tmp_path / "raw")[0])
+    assert ep.meta["state_names"] == ["v", "omega", "dx", "dy", "turn_sign", "rows_to_skip", "goal_dy"]
+    state = ep.steps["state"]
+    assert (state[:, 4] == -1).all() and (state[:, 5] == 2).all()
+    # the target lane is three lanes of 0.5 m to the right of the start lane, where odometry began
+    np.testing.assert_allclose(state[:, 6], -1.5 - state[:, 3], atol=1e-6)
+    assert state[0, 6] == pytest.approx(-1.5) and np.ptp(state[:, 3]) > 0.05
+
+
 def test_dropped_ticks_leave_a_gap_in_time(tmp_path: Path) -> None:
     bag = tmp_path / "gap.bag"
     log = write_bag(bag, camera_gap=(1.0, 1.5))
@@ -419,9 +436,11 @@ def test_mapping_errors_name_the_file_and_key(tmp_path: Path) -> None:
     [
         (
             {"task__rows_to_skp": 2},
-            r"unknown key \[task\] rows_to_skp; \[task\] keys are \['direction', 'rows_to_skip'\]",
+            r"unknown key \[task\] rows_to_skp; \[task\] keys are "
+            r"\['direction', 'rows_to_skip', 'row_spacing'\]",
         ),
         ({"resample__max_gapp_s": 0.3}, r"unknown key \[resample\] max_gapp_s"),
+        ({"task__row_spacing": 0}, r"\[task\] row_spacing must be > 0 m, got 0"),
         ({"resample__fps": "10"}, r"\[resample\] fps must be an integer, got '10'"),
         ({"task__rows_to_skip": True}, r"\[task\] rows_to_skip must be an integer, got True"),
         ({"resample__max_gap_s": "0.1"}, r"\[resample\] max_gap_s must be a number, got '0.1'"),

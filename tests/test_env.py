@@ -155,6 +155,20 @@ def test_right_turn_task(env):
     assert info["is_success"]
 
 
+def test_the_goal_offset_is_the_target_lane_less_the_odometry():
+    env = CornRowTurnEnv(cameras="none", state_features=["displacement", "goal", "goal_offset"])
+    obs, _ = env.reset(seed=8, options={"start_lane": 4, "direction": "right", "rows_to_skip": 2})
+    assert env.state_names == ["dx", "dy", "turn_sign", "rows_to_skip", "goal_dy"]
+    offset = -3 * env.field.config.row_spacing  # three lanes to the right
+    np.testing.assert_allclose(obs["agent_pos"], [0, 0, -1, 2, offset], atol=1e-6)
+    for _ in range(20):  # an arc to the right: dy falls, so does the offset left to go
+        obs, *_ = env.step(np.array([0.5, -0.4], np.float32))
+        dx, dy, _, _, goal_dy = obs["agent_pos"]
+        assert goal_dy == pytest.approx(offset - dy, abs=1e-5)
+    assert dy < -0.1
+    env.close()
+
+
 def test_crash_into_row_counts_contacts_and_robot_backs_out(env):
     env.reset(seed=2, options={"initial_condition": "in_row"})
     x, y = env.pose[0], env.field.lane_y[env.task.start_lane]

@@ -49,6 +49,7 @@ from lerobot_rowturn.constants import (
     LIDAR_RANGE,
     LIDAR_SECTORS,
     PAPER_STATE,
+    ROW_SPACING,
     ROWS_TO_SKIP,
     STATE_FEATURES,
 )
@@ -98,7 +99,7 @@ KINDS = {
 }
 """What a mapping key may hold: a check of its TOML value, and its description for the error."""
 MAPPING_SCHEMA = {
-    "task": {"direction": "string", "rows_to_skip": "integer"},
+    "task": {"direction": "string", "rows_to_skip": "integer", "row_spacing": "number"},
     "topics": {**dict.fromkeys([*CAMERAS, "command", "odometry", "imu", "lidar"], "string")},
     "episodes": {"marker": "string", "ranges": "ranges"},
     "resample": {
@@ -146,6 +147,8 @@ class BagMapping:
     """Episodes as (start, end) seconds since the bag's first message (when there is no marker)."""
     direction: str = "left"
     rows_to_skip: int = 1
+    row_spacing: float = ROW_SPACING
+    """The field's distance (m) between rows, for the ``goal_offset`` state feature."""
     state_features: tuple[str, ...] = PAPER_STATE
     fps: int = CONTROL_HZ
     max_gap_s: float = 0.15
@@ -171,6 +174,8 @@ class BagMapping:
         fewest, most = ROWS_TO_SKIP[0], ROWS_TO_SKIP[-1]
         if not fewest <= self.rows_to_skip <= most:
             raise bad(f"[task] rows_to_skip must be in {fewest}..{most}, got {self.rows_to_skip}")
+        if not self.row_spacing > 0:
+            raise bad(f"[task] row_spacing must be > 0 m, got {self.row_spacing}")
         if unknown := [f for f in self.state_features if f not in STATE_FEATURES]:
             raise bad(f"[state] features {unknown} are not of {list(STATE_FEATURES)}")
         for feature, topic in NEEDS.items():
@@ -231,7 +236,7 @@ class BagMapping:
         except KeyError as e:
             raise ValueError(f"mapping {source_file}: [topics] has no {e.args[0]!r}") from None
         imu, lidar = topics.pop("imu", None), topics.pop("lidar", None)
-        episodes, resample = doc.get("episodes", {}), doc.get("resample", {})
+        task, episodes, resample = doc.get("task", {}), doc.get("episodes", {}), doc.get("resample", {})
         return cls(
             cameras=cameras,
             command=command,
@@ -243,7 +248,7 @@ class BagMapping:
             state_features=tuple(doc.get("state", {}).get("features", PAPER_STATE)),
             image_size=tuple(resample.get("image_size", IMAGE_SIZE)),
             source_file=source_file,
-            **{k: doc.get("task", {})[k] for k in ("direction", "rows_to_skip") if k in doc.get("task", {})},
+            **{k: task[k] for k in ("direction", "rows_to_skip", "row_spacing") if k in task},
             **{k: resample[k] for k in ("fps", "max_gap_s", "stamps", "camera_hfov_deg") if k in resample},
         )
 
@@ -497,6 +502,11 @@ def _state(
 ) -> np.ndarray:
     """The state at each kept tick from odometry rows (v, omega, x, y, yaw), IMU yaws and the lidar
     features (`lidar_features`, each of shape (ticks, values))."""
+    from lerobot_rowturn.sim.task import Task
+
+    d, c, s = odo[:, 2:4] - odo[0, 2:4], math.cos(odo[0, 4]), math.sin(odo[0, 4])
+    dx, dy = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]  # in the start pose's frame
+    task = Task(start_lane=0, direction=m.direction, rows_to_skip=m.rows_to_skip)
     columns = []
     for feature in STATE_FEATURES:
         if feature not in names:
@@ -507,14 +517,14 @@ def _state(
             assert imu is not None
             columns.append(np.unwrap(imu) - imu[0])
         elif feature == "displacement":
-            d, c, s = odo[:, 2:4] - odo[0, 2:4], math.cos(odo[0, 4]), math.sin(odo[0, 4])
-            columns += [c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]]
+            columns += [dx, dy]
         elif feature in LIDAR_FEATURES:
             assert lidar is not None
             columns += list(lidar[feature].T)
-        else:  # goal
-            n = len(odo)
-            columns += [np.full(n, 1.0 if m.direction == "left" else -1.0), np.full(n, float(m.rows_to_skip))]
+        elif feature == "goal":
+            columns += [np.full(len(odo), float(task.turn_sign)), np.full(len(odo), float(m.rows_to_skip))]
+        else:  # goal_offset
+            columns.append(task.target_offset(m.row_spacing) - dy)
     return np.stack(columns, axis=1).astype(np.float32)
 
 

@@ -50,7 +50,9 @@ SOIL_RGB = (120, 95, 70)
 # per-episode scale error (`ODOMETRY_SCALE_ERROR`) and the IMU heading, so it drifts as a real one does.
 # ``lidar``, ``lidar_median``: the 2-D lidar's nearest or median return (m) in each of its sectors, right
 # to left; ``lidar_grid``: the scan's bird's-eye grid; all from the same scan (`sim.lidar`).
-# ``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip.
+# ``goal``: the task, ``+1`` turn left / ``-1`` right, and the rows to skip. ``goal_offset``: the target
+# lane's centre across the rows less the odometry displacement's ``dy`` (m), the goal in the robot's own
+# odometry: ``turn_sign * (rows_to_skip + 1) * row_spacing - dy``, zero once odometry says it is there.
 HEADING_INIT_NOISE = np.deg2rad(1.0)
 GYRO_BIAS = 0.003
 """Standard deviation (rad/s) of the per-episode gyro bias: about 5 deg of drift over a 30 s episode."""
@@ -571,11 +573,13 @@ class CornRowTurnEnv(gym.Env):
                 for img, noise in zip(images, bank, strict=True)
             ]
         self._measured = self.velocity + rng.normal(0.0, 1.0, 2) * self.odometry_noise
+        target_dy = self._task.target_offset(self.field.config.row_spacing)
         parts = {
             "velocity": self._measured,
             "heading": [self._heading],
             "displacement": self._odometry_xy,
-            "goal": [1.0 if self._task.direction == "left" else -1.0, float(self._task.rows_to_skip)],
+            "goal": [float(self._task.turn_sign), float(self._task.rows_to_skip)],
+            "goal_offset": [target_dy - self._odometry_xy[1]],
         }
         if self.lidar is not None:
             parts.update(self.lidar.features(self._world.model, self.data, rng, self._lidar_features))

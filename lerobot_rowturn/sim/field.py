@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from lerobot_rowturn.constants import ROW_SPACING
 from lerobot_rowturn.sim.corn import VARIETIES
 
 Range = tuple[float, float]
@@ -23,7 +24,7 @@ class FieldConfig:
     """Parameters of the field generator. Ranges are ``(low, high)`` and drawn uniformly per field."""
 
     num_rows: int = 7
-    row_spacing: float = 0.76
+    row_spacing: float = ROW_SPACING
     row_length: float = 6.0
     """Nominal row length (m); each row is cut to U(row_length - row_end_stagger, row_length)."""
     row_end_stagger: float = 0.4

@@ -58,9 +58,17 @@ class Task:
             raise ValueError(f"rows_to_skip must be in {fewest}..{most}, got {self.rows_to_skip}")
 
     @property
+    def turn_sign(self) -> int:
+        """``+1`` for a left turn, ``-1`` for a right one: the sign of the lanes' ``y`` it heads for."""
+        return 1 if self.direction == "left" else -1
+
+    @property
     def target_lane(self) -> int:
-        sign = 1 if self.direction == "left" else -1
-        return self.start_lane + sign * (self.rows_to_skip + 1)
+        return self.start_lane + self.turn_sign * (self.rows_to_skip + 1)
+
+    def target_offset(self, row_spacing: float) -> float:
+        """The target lane's centre across the rows (m, left positive) from the start lane's."""
+        return self.turn_sign * (self.rows_to_skip + 1) * row_spacing
 
     @property
     def fre_code(self) -> str:
