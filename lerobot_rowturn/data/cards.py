@@ -129,6 +129,11 @@ def state_docs() -> dict[str, tuple[str, str]]:
         },
         "turn_sign": ("-", "the task: +1 turn left, -1 turn right"),
         "rows_to_skip": ("-", "the task: rows to skip"),
+        "goal_dy": (
+            "m",
+            "the target lane's centre across the rows (turn_sign * (rows_to_skip + 1) * row spacing) less"
+            " dy: the goal in the robot's odometry",
+        ),
     }
 
 
