@@ -152,6 +152,28 @@ def test_recipe_refuses_bad_dagger_settings_before_any_stage(tmp_path, flag, mes
     assert not (tmp_path / "out").exists()
 
 
+def test_added_state_features_reach_every_stage_and_the_policys_shapes(tmp_path):
+    from lerobot_rowturn.cli.recipe import _check, collect_argvs, train_flags
+
+    args = build_parser().parse_args(
+        ["recipe", "--out", str(tmp_path), "--config", "cpu-goal", "--add-state-features", "goal_offset"]
+    )
+    _check(args)
+    config = recipe_config(args)
+    assert config["env"]["state_features"][-1] == "goal_offset"
+    names = [n for n in state_names(config["env"]["state_features"]) if not n.startswith("lidar_grid")]
+    assert names[-1] == "goal_dy" and len(names) == 8
+    assert config["policy"]["input_features"]["observation.state"]["shape"] == [8]
+    for collect in collect_argvs(args, config).values():
+        assert "goal_offset" in collect[collect.index("--state-features") + 1].split(",")
+    assert f"--config_path={tmp_path / 'policy_config.json'}" in train_flags(args, config, "x", tmp_path)
+    for bad in ("goal", "nope"):  # one the config has, one that is no state feature
+        argv = ["--out", str(tmp_path / bad), "--config", "cpu-goal", "--add-state-features", bad]
+        with pytest.raises(ValueError, match=f"--add-state-features: '{bad}' is not a state feature"):
+            _recipe(argv)
+        assert not (tmp_path / bad).exists()
+
+
 def test_a_retrain_recipe_passes_dagger_the_trained_policys_steps(tmp_path):
     from lerobot_rowturn.cli.recipe import _check, dagger_argv
 

@@ -196,6 +196,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         " --out/stages/ are reused by name, so a different feature needs a different --out (default: the"
         " config's)",
     )
+    parser.add_argument(
+        "--add-state-features",
+        type=options.names,
+        default=(),
+        metavar="FEATURES",
+        help="state features to add to the config's, e.g. goal_offset (the goal in the robot's odometry),"
+        " of constants.STATE_FEATURES; in every stage, the policy's input shapes following as with"
+        " --lidar-feature (a different --out for each choice)",
+    )
     options.add_lidar_clutter_argument(
         parser,
         stage_default="the config's env.lidar_clutter, else clean. Every collection, the training env and"
@@ -207,19 +216,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def recipe_config(args: argparse.Namespace) -> dict[str, Any]:
-    """The recipe's bundled config, its lidar state feature replaced by ``--lidar-feature`` if given, with
-    the policy's input shapes to match."""
+    """The recipe's bundled config, its lidar state feature replaced by ``--lidar-feature`` and
+    ``--add-state-features`` added to its state if given, with the policy's input shapes to match."""
     from lerobot_rowturn.plugin.config import policy_config
 
     config = policy_config(args.config)
-    if args.lidar_feature is None:
+    if not _config_changed(args):
         return config
     env = config["env"]
-    if not any(f in LIDAR_FEATURES for f in env["state_features"]):
-        raise ValueError(f"--lidar-feature: the {args.config} recipe's state holds no lidar")
-    for key in ("state_features", "environment_state_features"):
-        if key in env:
-            env[key] = [args.lidar_feature if f in LIDAR_FEATURES else f for f in env[key]]
+    if args.lidar_feature is not None:
+        if not any(f in LIDAR_FEATURES for f in env["state_features"]):
+            raise ValueError(f"--lidar-feature: the {args.config} recipe's state holds no lidar")
+        for key in ("state_features", "environment_state_features"):
+            if key in env:
+                env[key] = [args.lidar_feature if f in LIDAR_FEATURES else f for f in env[key]]
+    for feature in args.add_state_features:
+        if feature not in STATE_FEATURES or feature in env["state_features"]:
+            raise ValueError(
+                f"--add-state-features: {feature!r} is not a state feature the {args.config} recipe lacks;"
+                f" it has {env['state_features']}, of {list(STATE_FEATURES)}"
+            )
+        env["state_features"].append(feature)
     moved = env.get("environment_state_features", [])
     sizes = {
         OBS_STATE: sum(len(STATE_FEATURES[f]) for f in env["state_features"] if f not in moved),
@@ -231,12 +248,17 @@ def recipe_config(args: argparse.Namespace) -> dict[str, Any]:
     return config
 
 
+def _config_changed(args: argparse.Namespace) -> bool:
+    """Whether ``--lidar-feature`` or ``--add-state-features`` change the bundled config."""
+    return args.lidar_feature is not None or bool(args.add_state_features)
+
+
 def _config_path(args: argparse.Namespace) -> Path:
     """The config ``lerobot-train`` reads: the bundled one, or the recipe's own copy (`recipe_config`,
-    written by `run`) where ``--lidar-feature`` changes it."""
+    written by `run`) where ``--lidar-feature`` or ``--add-state-features`` change it."""
     from lerobot_rowturn.plugin.config import policy_config_path
 
-    return args.out / "policy_config.json" if args.lidar_feature else policy_config_path(args.config)
+    return args.out / "policy_config.json" if _config_changed(args) else policy_config_path(args.config)
 
 
 def _cameras(config: dict[str, Any]) -> list[str]:
@@ -359,6 +381,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--dagger-steps must be >= 1")
     if args.dagger_episodes is None:
         args.dagger_episodes = DAGGER_EPISODES_PER_TASK * len(recipe.tasks)
+    recipe_config(args)  # refuses a --lidar-feature or --add-state-features the config cannot take
 
 
 def _checkpoints(run_dir: Path, every: int | None) -> dict[int, Path]:
@@ -436,7 +459,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     )
 
     run_dir = out / "train"
-    if args.lidar_feature:
+    if _config_changed(args):
         _config_path(args).write_text(json.dumps(config, indent=2))
     flags = train_flags(args, config, repo_id, dataset)
 
