@@ -98,10 +98,9 @@ def episode_metrics(
     success = bool(info["is_success"])
     termination = "success" if success else (info.get("termination") or "time_limit")
 
-    sign = 1 if task.direction == "left" else -1
     end_lane = rules.lane_at(*xy[-1])
     left_start = bool(np.any(phases != Phase.START_ROW))
-    rows_skipped = sign * (end_lane - task.start_lane) - 1 if end_lane >= 0 and left_start else None
+    rows_skipped = task.turn_sign * (end_lane - task.start_lane) - 1 if end_lane >= 0 and left_start else None
     deep = [rules.lane_at(x, y, WRONG_LANE_DEPTH) for x, y in xy[phases != Phase.START_ROW]]
     wrong_lane = not success and any(lane not in (-1, task.target_lane) for lane in deep)
 
