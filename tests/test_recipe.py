@@ -174,9 +174,8 @@ def test_added_state_features_reach_every_stage_and_the_policys_shapes(tmp_path)
         assert not (tmp_path / bad).exists()
 
 
-def test_a_recipe_passes_dagger_its_fine_tuning_steps_or_the_trained_policys(tmp_path):
-    from lerobot_rowturn.cli.dagger import FINE_TUNE_STEPS
-    from lerobot_rowturn.cli.recipe import RECIPES, _check, dagger_argv
+def test_a_retrain_recipe_passes_dagger_the_trained_policys_steps(tmp_path):
+    from lerobot_rowturn.cli.recipe import _check, dagger_argv
 
     def argv(*flags):
         args = build_parser().parse_args(["recipe", "--out", str(tmp_path), "--config", "cpu-goal", *flags])
@@ -185,11 +184,7 @@ def test_a_recipe_passes_dagger_its_fine_tuning_steps_or_the_trained_policys(tmp
 
     fine_tune = argv("--dagger-rounds", "1")
     assert fine_tune[fine_tune.index("--trained-eval") + 1] == str(tmp_path / "eval/008000")
-    assert "--retrain" not in fine_tune
-    assert fine_tune[fine_tune.index("--train-steps") + 1] == str(RECIPES["cpu-goal"].dagger_steps) == "1000"
-    cpu_turn = build_parser().parse_args(["recipe", "--out", str(tmp_path), "--dagger-rounds", "1"])
-    _check(cpu_turn)
-    assert cpu_turn.dagger_steps == FINE_TUNE_STEPS  # the other recipes keep rowturn dagger's default
+    assert "--retrain" not in fine_tune and "--train-steps" not in fine_tune  # rowturn dagger's default
     retrain = argv("--dagger-rounds", "1", "--dagger-retrain")
     assert "--retrain" in retrain and "--train-steps" not in retrain  # dagger takes the policy's own
     named = argv("--dagger-rounds", "1", "--dagger-retrain", "--dagger-steps", "500")

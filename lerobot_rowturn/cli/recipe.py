@@ -62,8 +62,8 @@ TRAIN_SEEDS = {"mpc": 100_000, "dart": 200_000, "teleop": 300_000, "starts": 400
 @dataclass(frozen=True)
 class Recipe:
     """A bundled recipe: the held-out seeds its figures come from (seeds that chose nothing in it), the
-    tasks it trains and evaluates (every direction with every rows-to-skip), its default number of
-    demonstrations per source (`TRAIN_SEEDS`' names) and of fine-tuning steps per DAgger round."""
+    tasks it trains and evaluates (every direction with every rows-to-skip) and its default number of
+    demonstrations per source (`TRAIN_SEEDS`' names)."""
 
     eval_seed: int
     directions: tuple[str, ...] = ("left",)
@@ -71,7 +71,6 @@ class Recipe:
     episodes: dict[str, int] = field(
         default_factory=lambda: {"mpc": 80, "dart": 40, "teleop": 0, "starts": 200}
     )
-    dagger_steps: int = FINE_TUNE_STEPS
 
     @property
     def tasks(self) -> list[tuple[str, int]]:
@@ -93,9 +92,6 @@ RECIPES = {
         directions=DIRECTIONS,
         rows_to_skip=(1, 2),
         episodes={"mpc": 320, "dart": 0, "teleop": 0, "starts": 400},
-        # 107/160 validation episodes after a 1000-step round against 110/160 after 2000 (docs/dagger.md),
-        # and four minutes more of margin in the one-hour command.
-        dagger_steps=1000,
     ),
 }
 """The bundled recipes by policy config name."""
@@ -169,9 +165,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--dagger-steps",
         type=int,
-        help="training steps of each DAgger round (default: fine-tuning "
-        + ", ".join(f"{name} {recipe.dagger_steps}" for name, recipe in RECIPES.items())
-        + "; with --dagger-retrain, the trained policy's)",
+        help=f"training steps of each DAgger round (default: {FINE_TUNE_STEPS} of fine-tuning; with"
+        " --dagger-retrain, the trained policy's)",
     )
     parser.add_argument(
         "--dagger-retrain",
@@ -384,8 +379,6 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError("--dagger-takeover-before must be >= 1")
     if args.dagger_steps is not None and args.dagger_steps < 1:
         raise ValueError("--dagger-steps must be >= 1")
-    if args.dagger_steps is None and not args.dagger_retrain:
-        args.dagger_steps = recipe.dagger_steps
     if args.dagger_episodes is None:
         args.dagger_episodes = DAGGER_EPISODES_PER_TASK * len(recipe.tasks)
     recipe_config(args)  # refuses a --lidar-feature or --add-state-features the config cannot take
