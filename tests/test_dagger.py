@@ -325,15 +325,17 @@ def test_the_training_view_is_the_dataset_in_the_checkpoints_normalisation(train
     from lerobot_rowturn.evaluation.policy import normalization_stats
 
     checkpoint, dataset = trained
-    source = tmp_path / "dataset"
+    source = tmp_path / "run/dataset"
     shutil.copytree(dataset, source)
     stats = json.loads((source / "meta/stats.json").read_text())
     stats["action"]["max"] = [9.0, 9.0]  # as if rollouts had widened the range
     (source / "meta/stats.json").write_text(json.dumps(stats))
-    summary = training_view(source, checkpoint, tmp_path / "views/round_01")
+    summary = training_view(source, checkpoint, tmp_path / "run/views/round_01")
     assert summary["features"] == ["action", "observation.environment_state", "observation.state"]
 
-    view = LeRobotDataset(REPO, root=tmp_path / "views/round_01", video_backend="pyav")
+    (tmp_path / "run").rename(tmp_path / "run-moved")  # the run folder renamed: the view follows its dataset
+    source = tmp_path / "run-moved/dataset"
+    view = LeRobotDataset(REPO, root=tmp_path / "run-moved/views/round_01", video_backend="pyav")
     original = LeRobotDataset(REPO, root=source, video_backend="pyav")
     assert view.num_frames == original.num_frames and view.num_episodes == original.num_episodes
     np.testing.assert_array_equal(view[5]["action"], original[5]["action"])

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -407,13 +408,14 @@ def training_view(dataset: Path, checkpoint: Path, view: Path) -> dict[str, Any]
     remove_stale(view)
     view.parent.mkdir(parents=True, exist_ok=True)
     with workspace(view) as work:
-        for entry in dataset.iterdir():
-            if entry.name != "meta":
-                (work / entry.name).symlink_to(entry.absolute())
         (work / "meta").mkdir()
-        for entry in (dataset / "meta").iterdir():
-            if entry.name != "stats.json":
-                (work / "meta" / entry.name).symlink_to(entry.absolute())
+        # Each link relative to where it will lie once the workspace is ``view``: a run folder moved or
+        # renamed keeps reading its own dataset, never one that a later run writes at the old path.
+        for entry in [*dataset.iterdir(), *(dataset / "meta").iterdir()]:
+            if entry.name not in ("meta", "stats.json"):
+                inside = entry.relative_to(dataset)
+                target = os.path.relpath(entry.absolute(), (view / inside.parent).absolute())
+                (work / inside).symlink_to(target)
         (work / "meta" / "stats.json").write_text(json.dumps(stats, indent=4) + "\n")
         swap(work, view)
     return {"dataset": str(dataset), "view": str(view), "stats_of": str(checkpoint), "features": sorted(kept)}
