@@ -412,8 +412,8 @@ def training_view(dataset: Path, checkpoint: Path, view: Path) -> dict[str, Any]
         # Each link relative to where it will lie once the workspace is ``view``: a run folder moved or
         # renamed keeps reading its own dataset, never one that a later run writes at the old path.
         for entry in [*dataset.iterdir(), *(dataset / "meta").iterdir()]:
-            if entry.name not in ("meta", "stats.json"):
-                inside = entry.relative_to(dataset)
+            inside = entry.relative_to(dataset)
+            if inside.as_posix() not in ("meta", "meta/stats.json"):
                 target = os.path.relpath(entry.absolute(), (view / inside.parent).absolute())
                 (work / inside).symlink_to(target)
         (work / "meta" / "stats.json").write_text(json.dumps(stats, indent=4) + "\n")
